@@ -39,7 +39,11 @@ False), ``clean_flag`` (% of clean cells flagged invalid), ``novel`` (% of clean
 novel), ``closer`` (% of corrected corrupted cells nearer the original than the corruption),
 ``seconds`` (cleanup wall time). Methods: ``paper`` / ``default`` = the map's test and correction
 alone (``temporal=False``), ``paper+t`` / ``default+t`` = with temporal evidence (the default
-cleanup), ``baseline`` = nearest training frame, 25°.
+cleanup), ``baseline`` = nearest training frame, 25°. ``--real-seeds N`` repeats the corruption
+with seeds 0..N-1 (the models are trained once, seed 0) and prints the median and the worst case
+per pair × method. Then the same models clean the takes **without** corruptions — the test take
+and each training take — and the share of their cells flagged invalid is printed (all false
+flags: nothing there was corrupted).
 
 Usage::
 
@@ -48,6 +52,7 @@ Usage::
     python benchmarks/eval_accuracy.py --speed
     python benchmarks/eval_accuracy.py --sweep
     python benchmarks/eval_accuracy.py --real
+    python benchmarks/eval_accuracy.py --real --real-seeds 3   # corruption seeds 0, 1, 2
 """
 
 from __future__ import annotations
@@ -349,28 +354,50 @@ def load_pair(name: str, root: Path) -> tuple[list[Any], Any, Any]:
     return train, read_motion(root / test_file), aliases
 
 
-def run_real_pair(
-    name: str, root: Path, *, seed: int = 0, methods: tuple[str, ...] = REAL_METHODS,
-    n_jobs: int = 2,
-) -> list[dict[str, Any]]:  # fmt: skip
-    """Train, corrupt, clean and score one pair; one row per method (see the module docstring)."""
-    from mocap_clean import ModelSet, clean
+def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict[str, Any]:
+    """Train the model sets of one pair: the default mode, its paper-mode twin and the baseline.
+
+    Returns
+    -------
+    dict
+        ``name``, ``sets`` (method mode → ModelSet), ``fit_s`` (mode → seconds), ``train``
+        (training motions), ``test`` (test motion), ``aliases``, ``seed``.
+    """
+    from mocap_clean import ModelSet
 
     train, test, aliases = load_pair(name, root)
-    params = dict(REAL_MAP)
     sets: dict[str, Any] = {}
     fit_s: dict[str, float] = {}
     t0 = time.perf_counter()
-    sets["default"] = ModelSet.train(train, method="default", n_jobs=n_jobs, seed=seed, **params)
+    sets["default"] = ModelSet.train(train, method="default", n_jobs=n_jobs, seed=seed, **REAL_MAP)
     fit_s["default"] = fit_s["paper"] = time.perf_counter() - t0
     sets["paper"] = _paper_models(sets["default"])
     t0 = time.perf_counter()
     sets["baseline"] = _baseline_models(sets["paper"], train)
     fit_s["baseline"] = time.perf_counter() - t0
+    return {"name": name, "sets": sets, "fit_s": fit_s, "train": train, "test": test,
+            "aliases": aliases, "seed": seed}  # fmt: skip
+
+
+def run_real_pair(
+    name: str, root: Path, *, seed: int = 0, methods: tuple[str, ...] = REAL_METHODS,
+    n_jobs: int = 2, trained: dict[str, Any] | None = None, corruption_seed: int | None = None,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Train, corrupt, clean and score one pair; one row per method (see the module docstring).
+
+    ``seed`` seeds the training and, unless ``corruption_seed`` is given, the corruptions;
+    ``trained`` (from :func:`train_pair`) skips the training.
+    """
+    from mocap_clean import clean
+
+    if trained is None:
+        trained = train_pair(name, root, seed=seed, n_jobs=n_jobs)
+    cseed = seed if corruption_seed is None else corruption_seed
+    sets, fit_s, test, aliases = (trained[k] for k in ("sets", "fit_s", "test", "aliases"))
     some = next(iter(sets.values()))
     names = some.check(test, aliases=aliases)
     cols = some.joint_indices(test, names, aliases=aliases)
-    fr, jo, cq = corrupt(test, cols, seed)
+    fr, jo, cq = corrupt(test, cols, cseed)
     bad = test.replace_rotations(fr, jo, cq)
     truth = np.zeros((test.n_frames, test.n_joints), dtype=bool)
     truth[fr, jo] = True
@@ -399,6 +426,8 @@ def run_real_pair(
             {
                 "pair": name,
                 "method": method,
+                "seed": cseed,
+                "train_seed": trained["seed"],
                 "recall": float(flagged[fr, jj].mean()),
                 "clean_flag": 100.0 * float(flagged[clean_cells].mean()),
                 "novel": 100.0 * float(novel[clean_cells].mean()),
@@ -415,17 +444,92 @@ def run_real_pair(
     return rows
 
 
+def clean_takes(trained: dict[str, Any], methods: tuple[str, ...] = ("default+t",)) -> list[dict]:
+    """Clean the pair's takes **without** corruptions: the test take and every training take.
+
+    Every cell of these is clean, so every cell flagged invalid (``valid`` and ``novel`` both
+    False) is a false flag. One row per take × method: ``flagged`` / ``novel`` / ``corrected``
+    (% of the present cells) and ``cells``.
+    """
+    from mocap_clean import clean
+
+    name, sets, aliases = trained["name"], trained["sets"], trained["aliases"]
+    takes = [("test", trained["test"], aliases)]
+    takes += [(f"train:{Path(str(m.name)).name}", m, None) for m in trained["train"]]
+    if name == "theia":  # the training half is the first half of the test file
+        takes = [
+            ("test (2nd half)", trained["test"], None),
+            ("train (1st half)", trained["train"][0], None),
+        ]
+    rows = []
+    for label, motion, al in takes:
+        for method in methods:
+            mode = method.split("+")[0]
+            _, table = clean(motion, sets[mode], aliases=al, temporal=method.endswith("+t"),
+                             coverage=False)  # fmt: skip
+            present = ~table["gap"].to_numpy()
+            flagged = ~table["valid"].to_numpy() & ~table["novel"].to_numpy() & present
+            rows.append(
+                {
+                    "pair": name,
+                    "take": label,
+                    "method": method,
+                    "flagged": 100.0 * float(flagged.sum() / max(present.sum(), 1)),
+                    "novel": 100.0 * float(table["novel"].to_numpy().sum() / max(present.sum(), 1)),
+                    "corrected": 100.0
+                    * float(table["corrected"].to_numpy().sum() / max(present.sum(), 1)),
+                    "cells": int(present.sum()),
+                }
+            )
+    return rows
+
+
 REAL_HEADER = (
-    f"{'pair':9s} {'method':10s} {'recall':>7s} {'clean_flag%':>11s} {'novel%':>7s} "
+    f"{'pair':9s} {'method':10s} {'seed':>4s} {'recall':>7s} {'clean_flag%':>11s} {'novel%':>7s} "
     f"{'closer%':>8s} {'err°':>6s} {'clean_s':>8s} {'fit_s':>6s}"
 )
 
 
 def format_real(row: dict[str, Any]) -> str:
     return (
-        f"{row['pair']:9s} {row['method']:10s} {row['recall']:7.3f} {row['clean_flag']:11.2f} "
-        f"{row['novel']:7.2f} {row['closer']:8.1f} {row['err_deg']:6.1f} {row['seconds']:8.2f} "
-        f"{row['fit_s']:6.1f}"
+        f"{row['pair']:9s} {row['method']:10s} {row.get('seed', 0):4d} {row['recall']:7.3f} "
+        f"{row['clean_flag']:11.2f} {row['novel']:7.2f} {row['closer']:8.1f} {row['err_deg']:6.1f} "
+        f"{row['seconds']:8.2f} {row['fit_s']:6.1f}"
+    )
+
+
+SUMMARY_HEADER = (
+    f"{'pair':9s} {'method':10s} {'seeds':>5s} {'recall med':>10s} {'min':>6s} "
+    f"{'clean_flag% med':>15s} {'max':>6s} {'closer% med':>11s} {'min':>6s} {'clean_s med':>11s}"
+)
+
+
+def summarize_real(rows: list[dict[str, Any]]) -> list[str]:
+    """Median and worst case over the seeds, per pair × method (lines of text)."""
+    out = []
+    keys = list(dict.fromkeys((r["pair"], r["method"]) for r in rows))
+    for pair, method in keys:
+        sel = [r for r in rows if r["pair"] == pair and r["method"] == method]
+
+        def col(key: str, sel: list[dict[str, Any]] = sel) -> np.ndarray:
+            return np.array([r[key] for r in sel], dtype=float)
+
+        out.append(
+            f"{pair:9s} {method:10s} {len(sel):5d} {np.median(col('recall')):10.3f} "
+            f"{col('recall').min():6.3f} {np.median(col('clean_flag')):15.2f} "
+            f"{col('clean_flag').max():6.2f} {np.nanmedian(col('closer')):11.1f} "
+            f"{np.nanmin(col('closer')):6.1f} {np.median(col('seconds')):11.2f}"
+        )
+    return out
+
+
+CLEAN_HEADER = f"{'pair':9s} {'take':28s} {'method':10s} {'flagged%':>9s} {'novel%':>7s} {'corrected%':>10s} {'cells':>7s}"
+
+
+def format_clean(row: dict[str, Any]) -> str:
+    return (
+        f"{row['pair']:9s} {row['take'][:28]:28s} {row['method']:10s} {row['flagged']:9.3f} "
+        f"{row['novel']:7.2f} {row['corrected']:10.3f} {row['cells']:7d}"
     )
 
 
@@ -445,6 +549,10 @@ def main(argv: list[str] | None = None) -> int:
         "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
     )
     ap.add_argument("--pairs", default="cmu,games105,theia")
+    ap.add_argument(
+        "--real-seeds", type=int, default=1, metavar="N",
+        help="--real: corruption seeds 0..N-1 (models trained once, seed 0); median and min printed",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if not (args.synthetic or args.speed or args.sweep or args.real):
         ap.error("choose at least one of --synthetic, --speed, --sweep, --real")
@@ -459,15 +567,33 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
     if args.real:
-        print(f"# real captures: ~2 % of cells corrupted, maps {REAL_MAP}")
+        n_seeds = args.real_seeds
+        print(
+            f"# real captures: ~2 % of cells corrupted, maps {REAL_MAP}, trained with seed 0, "
+            f"corruption seeds 0..{n_seeds - 1}"
+        )
         print(REAL_HEADER)
-        real_rows = []
+        real_rows, clean_rows = [], []
         for pair in args.pairs.split(","):
-            for row in run_real_pair(pair, args.data):
-                print(format_real(row), flush=True)
-                real_rows.append(row)
+            trained = train_pair(pair, args.data, seed=0)
+            for cseed in range(n_seeds):
+                for row in run_real_pair(pair, args.data, trained=trained, corruption_seed=cseed):
+                    print(format_real(row), flush=True)
+                    real_rows.append(row)
+            clean_rows += clean_takes(trained)
+        if n_seeds > 1:
+            print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
+            print(SUMMARY_HEADER)
+            print("\n".join(summarize_real(real_rows)))
+        print(
+            "# the same models on the takes without corruptions (every flagged cell is a false flag)"
+        )
+        print(CLEAN_HEADER)
+        print("\n".join(format_clean(r) for r in clean_rows))
         if args.json:
-            args.json.with_suffix(".real.json").write_text(json.dumps(real_rows, indent=1))
+            args.json.with_suffix(".real.json").write_text(
+                json.dumps({"corrupted": real_rows, "clean_takes": clean_rows}, indent=1)
+            )
     if args.sweep:
         run_sweep(6000, seeds)
     if args.speed:

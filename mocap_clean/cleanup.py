@@ -24,7 +24,14 @@ __all__ = ["TEMPORAL_RULE", "clean", "excursions", "node_coverage"]
 
 #: Temporal evidence (issue 5): a step of a joint's sign-continuous track is a **jump** when its
 #: rotation angle exceeds ``max(JUMP_MIN_DEG, JUMP_FACTOR × the median of the STEP_NEIGHBOURS
-#: steps on each side of it)`` (per frame; steps across a gap are breaks, not jumps).
+#: steps on each side of it)`` (per frame; steps across a gap are breaks, not jumps), the median
+#: leaving out the **tentative** jumps: steps above ``max(JUMP_MIN_DEG, JUMP_FACTOR × the lower of
+#: the medians of the STEP_NEIGHBOURS steps before and of those after)``. Without the tentative
+#: pass, two glitches a frame apart (a flip, one clean frame, a flip: three large steps among the
+#: six neighbours of each) hid each other's jumps; with the slower side alone as the final test, a
+#: motion's onset (slow before, fast after) would be a jump. Measured on
+#: ``benchmarks/eval_accuracy.py --real``, corruption seeds 0–9: min recall CMU 0.967 → 0.967,
+#: GAMES-105 0.961 → 1.000, Theia 0.965 → 1.000, clean cells flagged unchanged.
 JUMP_MIN_DEG = 5.0
 JUMP_FACTOR = 4.0
 STEP_NEIGHBOURS = 3
@@ -37,7 +44,10 @@ STEP_NEIGHBOURS = 3
 MAX_EXCURSION_S = 1.0
 #: At most this many consecutive segments form one two-sided excursion (real motion inside a long
 #: glitch can hold a spurious jump of its own). Shortest candidates are taken first, without
-#: overlaps. The constants were set on the real pairs of ``benchmarks/eval_accuracy.py --real``
+#: overlaps, and a candidate whose jumps both lead into excursions already taken is not one (its
+#: bridge joins two glitches: on CMU 12_01, the stretches between the T-pose of frame 0 and an
+#: injected run flagged 0.64 % / 0.42 % of the clean cells on seeds 1 / 3, none without). The
+#: constants were set on the real pairs of ``benchmarks/eval_accuracy.py --real``
 #: (CMU 12_01: excursions as "short segment shorter than its jump neighbours" missed 14 % of the
 #: corrupted cells; any two-jump short segment, without the bridge test and the failing share,
 #: flagged 3.7 % of the clean cells).
@@ -45,21 +55,52 @@ MAX_MERGE = 3
 #: An excursion is corrected when at least this share of its frames fail the region test (a glitch
 #: leaves the learned region; a stretch of real motion split off by spurious jumps mostly does not).
 EXCURSION_FAILING_SHARE = 0.5
+#: ... or, whatever the region test says, when it **jumps back**: it is two-sided, both its jumps
+#: exceed ``max(STRONG_MIN_DEG, STRONG_FACTOR × their typical step)``, and the jump back undoes
+#: the jump out — the local-frame offsets to the neighbours at both ends (``x_first⁻¹·x_before``,
+#: ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most BACK_SHARE of the
+#: smaller jump (for a constant offset of the motion they differ by at most its two original
+#: steps). Small glitches (20–40°) stay inside the learned region; this is the evidence left.
+#: Measured (``--real``, corruption seeds 0–9, with the default map trained on seed 0):
+#: STRONG_FACTOR 6 flagged 0.84 % of the Theia training half, 8–10 nothing, 14 missed injected
+#: excursions on GAMES-105 (min recall 0.947; injected in-region excursions jump 12–440 × their
+#: typical step, clean two-sided excursions with agreeing offsets ≤ 7 ×); STRONG_MIN_DEG 5
+#: flagged 0.99 % of Theia's clean cells (5° jumps of the toes), 10–18 nothing (injected jumps ≥
+#: 19.8°); the floor is in degrees per frame, not per second, because a glitch's jump does not
+#: scale with the frame rate while clean steps shrink with it (the factor carries the rate).
+#: BACK_SHARE 0.25 missed an injected Theia excursion (offsets 28 % of its jump apart), 1.0 (off)
+#: flagged 0.96 % of Theia's clean cells on one seed (a stretch between real 25° and 48° jumps of
+#: the upper arm, offsets 93 % of the smaller jump apart). Without the rule, GAMES-105 reached
+#: recall 0.947 (seed 0), min 0.895 over seeds 0–9.
+STRONG_MIN_DEG = 15.0
+STRONG_FACTOR = 10.0
+BACK_SHARE = 0.5
 #: The rule and its constants, recorded in ``table.attrs["temporal"]``.
 TEMPORAL_RULE: dict[str, object] = {
     "jump": "step > max(jump_min_deg, jump_factor * median of the step_neighbours steps on each "
-    "side)",
+    "side, tentative jumps left out); tentative: step > max(jump_min_deg, jump_factor * the "
+    "lower of the medians of the step_neighbours steps before and after)",
     "jump_min_deg": JUMP_MIN_DEG,
     "jump_factor": JUMP_FACTOR,
     "step_neighbours": STEP_NEIGHBOURS,
     "excursion": "up to max_merge consecutive segments, <= max_excursion_s in all, between two "
     "jumps, whose outer frames join without them (angle(before, after) <= own path + the two "
     "allowed steps); or one segment between a jump and a gap/edge, shorter than the segment "
-    "across the jump; shortest first, no overlaps",
+    "across the jump; shortest first, no overlaps, none whose two jumps both lead into "
+    "excursions already taken",
     "max_excursion_s": MAX_EXCURSION_S,
     "max_merge": MAX_MERGE,
     "excursion_failing_share": EXCURSION_FAILING_SHARE,
-    "novel": "fails the region test outside any excursion (smooth): reported, not corrected",
+    "jumps_back": "two-sided, both jumps > max(strong_min_deg, strong_factor * their typical "
+    "step), local-frame offsets to the neighbours at both ends within the two allowed steps "
+    "and within back_share * the smaller jump of each other",
+    "strong_min_deg": STRONG_MIN_DEG,
+    "strong_factor": STRONG_FACTOR,
+    "back_share": BACK_SHARE,
+    "corrected": "an excursion with >= excursion_failing_share of its frames failing the region "
+    "test, or one that jumps back (whatever the region test says)",
+    "novel": "fails the region test outside any corrected excursion (smooth): reported, not "
+    "corrected",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
     "across the run, then the map's correction for what still fails the test",
 }
@@ -85,9 +126,31 @@ def _label(motion: Motion, file: str | None) -> str:
     return file if file is not None else motion.name
 
 
+def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
+    """Median of each row ignoring NaN (NaN for an all-NaN row); rows are short, so sort them.
+
+    ``np.nanmedian`` costs ~0.4 ms per call on these windows, half of :func:`excursions`.
+    """
+    srt = np.sort(a, axis=1)  # NaN last
+    count = np.count_nonzero(~np.isnan(a), axis=1)
+    lo = np.take_along_axis(srt, np.maximum(count - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    hi = np.take_along_axis(srt, (count // 2)[:, None], axis=1)[:, 0]
+    return np.where(count > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _windows(per: np.ndarray, h: int) -> np.ndarray:
+    """The ``h`` values before and the ``h`` after each value (itself excluded), NaN-padded.
+
+    Returns shape (m, 2h): columns ``0..h-1`` before (far to near), ``h..2h-1`` after (near to far).
+    """
+    m = per.size
+    pad = np.concatenate([np.full(h, np.nan), per, np.full(h, np.nan)])
+    return np.stack([pad[h + o : h + o + m] for o in range(-h, h + 1) if o != 0], axis=1)
+
+
 def excursions(
     x: np.ndarray, rows: np.ndarray, frame_time: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Split one joint's track at its discontinuities and find the excursions (see TEMPORAL_RULE).
 
     Parameters
@@ -106,25 +169,30 @@ def excursions(
         consecutive ones (real motion inside a glitch may itself hold a spurious jump).
     left, right : ndarray of bool, shape (n_excursions,)
         Whether the excursion starts / ends at a jump (else at a gap or the take's edge).
+    back : ndarray of bool, shape (n_excursions,)
+        Whether it **jumps back** (:data:`BACK_SHARE`): two-sided, both jumps strong, and the jump
+        back undoes the jump out — a glitch on temporal evidence alone.
     """
     n = x.shape[0]
     group = np.full(n, -1, dtype=np.int64)
     none = np.zeros(0, dtype=bool)
     if n < 2:
-        return group, none, none
+        return group, none, none, none
     xc = Q.make_continuous(x)
     step = np.degrees(Q.angle(xc[:-1], xc[1:]))
     frames = np.diff(rows)
     per = step / frames
-    # Typical step around each step: the median of its STEP_NEIGHBOURS neighbours on each side
-    # (itself excluded), so a step is a jump only against the motion's own local speed.
     m = per.size
     h = STEP_NEIGHBOURS
-    pad = np.concatenate([np.full(h, np.nan), per, np.full(h, np.nan)])
-    near = np.stack([pad[h + o : h + o + m] for o in range(-h, h + 1) if o != 0], axis=1)
-    with np.errstate(all="ignore"):
-        typical = np.nan_to_num(np.nanmedian(near, axis=1), nan=0.0) if m > 1 else np.zeros(m)
+    # Typical step around each step, itself excluded, so a step is a jump only against the
+    # motion's own local speed. Tentative jumps against the slower side, then the jumps against
+    # the median of both sides without the tentative ones (TEMPORAL_RULE, JUMP_MIN_DEG).
+    near = _windows(per, h)
+    slower = np.fmin(_nanmedian_rows(near[:, :h]), _nanmedian_rows(near[:, h:]))
+    tentative = (frames == 1) & (step > np.maximum(JUMP_MIN_DEG, JUMP_FACTOR * slower))
+    typical = np.nan_to_num(_nanmedian_rows(_windows(np.where(tentative, np.nan, per), h)))
     tau = np.maximum(JUMP_MIN_DEG, JUMP_FACTOR * typical)
+    strong = step > np.maximum(STRONG_MIN_DEG, STRONG_FACTOR * typical)
     jump = (frames == 1) & (step > tau)
     cut = jump | (frames > 1)
     starts = np.flatnonzero(np.concatenate([[True], cut]))
@@ -139,7 +207,7 @@ def excursions(
     # the frames on either side joining without them: angle(x_before, x_after) is at most the
     # run's own path plus the two allowed steps (a clean stretch between two glitches fails this).
     seg = np.arange(n_seg)
-    cand_i, cand_k = [], []
+    cand_i, cand_k, cand_back = [], [], []
     joined = left_jump.copy()  # segments i..k all joined by jumps so far
     for d in range(MAX_MERGE):
         k = seg + d
@@ -149,11 +217,23 @@ def excursions(
             joined &= inside & left_jump[k]
         total = rows[ends[k]] - rows[starts] + 1
         before, after = np.maximum(starts - 1, 0), np.minimum(ends[k] + 1, n - 1)
+        s_in, s_out = before, np.minimum(ends[k], m - 1)  # the steps of the two jumps
         bridge = np.degrees(Q.angle(xc[before], xc[after]))
-        allowed = path[ends[k]] - path[starts] + tau[before] + tau[np.minimum(ends[k], m - 1)]
+        allowed = path[ends[k]] - path[starts] + tau[s_in] + tau[s_out]
         ok = inside & joined & right_jump[k] & (total <= max_frames) & (bridge <= allowed)
+        # Jumps back: strong jumps, and the offsets to the neighbours at both ends agree.
+        o_l = Q.multiply(Q.inverse(xc[starts]), xc[before])
+        o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
+        apart = np.degrees(Q.angle(o_l, o_r))
+        back = (
+            strong[s_in]
+            & strong[s_out]
+            & (apart <= tau[s_in] + tau[s_out])
+            & (apart <= BACK_SHARE * np.minimum(step[s_in], step[s_out]))
+        )
         cand_i.append(seg[ok])
         cand_k.append(k[ok])
+        cand_back.append(back[ok])
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -163,19 +243,30 @@ def excursions(
     )
     cand_i.append(seg[one])
     cand_k.append(seg[one])
-    ci, ck = np.concatenate(cand_i), np.concatenate(cand_k)
-    # Shortest candidates first, no overlaps: the glitch itself, not a stretch of motion around it.
+    cand_back.append(np.zeros(int(one.sum()), dtype=bool))
+    ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
+    # Shortest candidates first, no overlaps: the glitch itself, not a stretch of motion around it;
+    # and not a stretch between two glitches (both its jumps lead into excursions taken).
     order = np.argsort(rows[ends[ck]] - rows[starts[ci]], kind="stable")
     taken = np.zeros(n_seg, dtype=bool)
-    lefts, rights = [], []
-    for i, k in zip(ci[order].tolist(), ck[order].tolist(), strict=True):  # a few per take
-        if taken[i : k + 1].any():
+    lefts, rights, backs = [], [], []
+    for i, k, b in zip(ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), strict=True):
+        if taken[i : k + 1].any():  # a few candidates per take: no per-frame loop
+            continue
+        if left_jump[i] and right_jump[k] and taken[i - 1] and taken[k + 1]:
             continue
         taken[i : k + 1] = True
         group[starts[i] : ends[k] + 1] = len(lefts)
         lefts.append(bool(left_jump[i]))
         rights.append(bool(right_jump[k]))
-    return group, np.array(lefts, dtype=bool), np.array(rights, dtype=bool)
+        backs.append(bool(b))
+    return group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs))
+
+
+def _has_strong_step(x: np.ndarray) -> bool:
+    """Whether some step of the track exceeds STRONG_MIN_DEG (else nothing can jump back)."""
+    xc = Q.make_continuous(x)
+    return bool(np.any(Q.angle(xc[:-1], xc[1:]) > math.radians(STRONG_MIN_DEG)))
 
 
 def _excursion_offsets(
@@ -350,7 +441,7 @@ def clean(
         out_q = np.asarray(res.quaternions, dtype=np.float64)
         corr_deg = np.asarray(res.correction_deg, dtype=np.float64)
         is_novel = np.zeros(rows.size, dtype=bool)
-        if use_t and not good.all():
+        if use_t and (not good.all() or _has_strong_step(x)):  # else no excursion can be picked
             good, resolved, is_novel, out_q, corr_deg, halv = _temporal(
                 x, rows, float(motion.frame_time), jm.map, halvings, good, resolved, out_q,
                 corr_deg, halv, correct_novel,
@@ -436,11 +527,12 @@ def _temporal(
     correct_novel: bool,
 ) -> tuple[np.ndarray, ...]:
     """Apply the temporal rule of :func:`clean` to one joint (``x`` aligned, in frame order)."""
-    group, left, right = excursions(x, rows, frame_time)
+    group, left, right, back = excursions(x, rows, frame_time)
     inside = group >= 0
     n_fail = np.bincount(group[inside & ~good], minlength=left.size)
     size = np.bincount(group[inside], minlength=left.size)
-    pick = np.flatnonzero((n_fail > 0) & (n_fail >= EXCURSION_FAILING_SHARE * size))
+    failing = (n_fail > 0) & (n_fail >= EXCURSION_FAILING_SHARE * size)
+    pick = np.flatnonzero(failing | back)  # back: a glitch even inside the learned region
     in_exc = np.isin(group, pick)
     is_novel = ~good & ~in_exc
     good = good & ~in_exc

@@ -6,7 +6,8 @@ by a constant offset, small 20–40° excursions), clean, and score — in the s
 and the default mode (each with and without temporal evidence) and the nearest-training-frame
 baseline. The default cleanup (default mode + temporal evidence) must reach recall ≥ 0.95 at ≤ 2 % of
 clean cells flagged invalid (novel cells are not invalid), with ≥ 95 % of its corrected cells nearer
-the original than the corruption, and beat the baseline. The table is printed (run with ``-s``);
+the original than the corruption, and beat the baseline, on every pair; and on the takes without
+corruptions (the test take and the training takes) it must flag almost nothing. The table is printed (run with ``-s``);
 ``python benchmarks/eval_accuracy.py --real`` prints the same table.
 
 Maps are small (``REAL_MAP``: 1000 nodes, 10 epochs, ≤ 4000 patterns) to keep the file fast.
@@ -28,26 +29,31 @@ ev = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(ev)
 
 MIN_RECALL = 0.95
-#: Where the goal is not reached yet, what is (asserted, so a regression fails): GAMES-105 walk60
-#: (60 Hz) measures 0.947 (seed 0) — the missed cells are small excursions that stay inside the
-#: learned region.
-REACHED_RECALL = {"games105": 0.94}
 MAX_CLEAN_FLAG_PCT = 2.0
 MIN_CLOSER_PCT = 95.0
+#: The same models on the takes without corruptions (test take and training takes): every flagged
+#: cell is a false flag. Measured 0.000 % on every take of every pair (``--real``); the bound leaves
+#: room for a slightly tighter region test, not for a rule that flags clean motion.
+MAX_CLEAN_TAKE_FLAG_PCT = 0.2
 
 _FIRST = {"cmu": ("bvh", "cmu_01_01.bvh"), "games105": ("bvh", "games105_walk60.bvh"),
           "theia": ("c3d", "theia_rotation_example.c3d")}  # fmt: skip
 
 
 @pytest.fixture(scope="module", params=[p[0] for p in ev.REAL_PAIRS])
-def pair_rows(request) -> dict[str, dict]:
+def trained(request) -> dict:
     name = request.param
     root = Path(shared_file(*_FIRST[name])).parents[1]
     for _, train_files, test_file, _ in [p for p in ev.REAL_PAIRS if p[0] == name]:
         for f in (*train_files, test_file):
             if f is not None:
                 shared_file(*f.split("/"))  # skips when a file is missing
-    rows = ev.run_real_pair(name, root, seed=0)
+    return {"root": root, **ev.train_pair(name, root, seed=0)}
+
+
+@pytest.fixture(scope="module")
+def pair_rows(trained) -> dict[str, dict]:
+    rows = ev.run_real_pair(trained["name"], trained["root"], trained=trained, corruption_seed=0)
     print()
     print(ev.REAL_HEADER)
     for row in rows:
@@ -58,10 +64,7 @@ def pair_rows(request) -> dict[str, dict]:
 def test_default_cleanup_reaches_the_goals(pair_rows) -> None:
     row = pair_rows["default+t"]
     assert row["corrupted"] >= 0.015 * row["cells"]  # about 2 % of the cells were corrupted
-    goal = REACHED_RECALL.get(row["pair"], MIN_RECALL)
-    if goal < MIN_RECALL:
-        print(f"GAP: {row['pair']} recall {row['recall']:.3f} < goal {MIN_RECALL}")
-    assert row["recall"] >= goal, row
+    assert row["recall"] >= MIN_RECALL, row
     assert row["clean_flag"] <= MAX_CLEAN_FLAG_PCT, row
     assert row["closer"] >= MIN_CLOSER_PCT, row
 
@@ -82,3 +85,16 @@ def test_temporal_evidence_turns_false_flags_into_novelty(pair_rows) -> None:
         assert temporal["clean_flag"] + temporal["novel"] == pytest.approx(
             plain["clean_flag"], abs=0.5
         )
+
+
+def test_default_cleanup_leaves_the_clean_takes_alone(trained) -> None:
+    rows = ev.clean_takes(trained)
+    print()
+    print(ev.CLEAN_HEADER)
+    for row in rows:
+        print(ev.format_clean(row))
+    assert len(rows) == 1 + len(trained["train"])  # the test take and every training take
+    for row in rows:
+        assert row["cells"] > 0
+        assert row["flagged"] <= MAX_CLEAN_TAKE_FLAG_PCT, row
+        assert row["corrected"] <= MAX_CLEAN_TAKE_FLAG_PCT, row
