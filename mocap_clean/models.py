@@ -241,11 +241,7 @@ def set_threshold(rm: Any, angle: float) -> None:
     rm.threshold_ = float(angle)
     boundary = getattr(rm, "boundary_", None)
     if boundary is not None:  # default mode: the local boundary's ε is the threshold
-        boundary.cover_ += float(angle) - boundary.epsilon_
-        boundary.epsilon_ = float(angle)
-        boundary.calibration_["epsilon"] = float(angle)
-        boundary.calibration_["epsilon_deg"] = math.degrees(float(angle))
-        boundary.calibration_["cover_deg"] = math.degrees(boundary.cover_)
+        boundary.set_epsilon(float(angle))
         boundary.calibration_["threshold_floor_deg"] = math.degrees(float(angle))
     if hasattr(rm, "_chord_threshold"):
         rm._chord_threshold = (

@@ -19,6 +19,17 @@ local shape of the valid data itself:
   (``min ‖Σλ_j v_j‖``, ``λ ≥ 0``, ``Σλ = 1``) solved exactly by Wolfe's minimum-norm-point
   algorithm in a numba kernel. Queries inside the region mostly end on the fast path (one
   nearest-neighbour query); only those near the boundary pay for the hull.
+* **Surface test.** A convex hull cannot follow a boundary that curves both ways: the 90° cone's
+  boundary (``w² + z² = ½``, a Clifford torus) is a saddle, and the hull of a query's neighbours
+  bulges out of the region along one of its directions (the hull test accepted inputs up to 3.4°
+  outside the cone at 6,000 patterns). So a query just outside its local hull (hull distance in
+  ``(0, gate]``) is decided by its **signed distance past the boundary surface** fitted to the
+  nearest boundary-shell exemplars: in the tangent space at the query, a quadratic height field
+  over the patch's two wide principal directions, least squares (saddles included); positive on
+  the side away from the interior (the mean of the query's ``k`` nearest exemplars). Valid when it
+  is at most ``ε_s``. Where the patch is not a one-sided surface — a thin slab such as a 1-DOF
+  joint's noisy curve, or a sparse trajectory — the hull test decides. The reported distance is
+  put on the hull distance's scale (``ε + s − ε_s``), so ``valid ⇔ distance ≤ ε`` on both paths.
 * **Calibration.** By leave-out on the training data: for up to ``n_calibration`` patterns
   (seeded), the hull distance to the ``k`` nearest exemplars *outside its leave-out block*, and ``ε``
   is the ``quantile`` of these distances. A block is the pattern itself for unordered data; for
@@ -26,7 +37,12 @@ local shape of the valid data itself:
   within ``±leave_out_s`` seconds (``groups`` = take ids, ``times`` = frame times). A fresh valid
   rotation lies outside the hull of the training data by about as much as a held-out training
   pattern lies outside the hull of the rest, so ``ε`` is the tolerance that keeps ``quantile`` of
-  valid inputs untouched. The cover radius is :data:`COVER_FACTOR` × the largest leave-out
+  valid inputs untouched. The surface test is calibrated on the same held-out patterns (their
+  blocks also left out of the fitted patch): ``ε_s`` is the quantile of their signed distances
+  that passes as many of them as the hull test does, so it moves the boundary, not the share of
+  valid inputs untouched; it is used when at least :data:`SURFACE_MIN` of them take the surface
+  path. The gate is the largest leave-out hull distance. The cover radius is
+  :data:`COVER_FACTOR` × the largest leave-out
   distance to the nearest exemplar. Everything is recorded in :attr:`LocalBoundary.calibration_`.
 * **Correction.** Two stages, each landing on the test's boundary by a bracketed search on the arc
   from the input toward a target that passes the test (regula falsi on the hull distance, the
@@ -38,12 +54,15 @@ local shape of the valid data itself:
   A quadratic surface is fitted to the boundary-shell exemplars around the landing, the input's
   foot on it becomes the next landing, until the fitted normal points at the input (the
   first-order condition of the nearest boundary point); the last foot is landed like stage 1.
+  Stage 3 (with the surface test) iterates the same feet on the fitted surface shifted to
+  :data:`SURFACE_MARGIN` ``·ε`` inside the surface test's boundary and lands on the full test by
+  regula falsi from the input; the stage-2 landing is kept where it passes and is nearer.
 
 Measured on the 90° free-twist cone (10,000 mixed inputs, median of 3 seeds,
-``benchmarks/eval_accuracy.py --synthetic``), with 6,000 training patterns: 98.85 % classification,
-99.64 % of valid inputs untouched, 2.06° mean error on invalid inputs against the ideal projection
-(stage 1 alone: 7.6°; a plane instead of the quadratic surface: 3.2°); 20,000: 99.39 %, 99.68 %,
-1.31°.
+``benchmarks/eval_accuracy.py --synthetic``), with 6,000 training patterns: 99.37 % classification,
+99.66 % of valid inputs untouched, 1.57° mean error on invalid inputs against the ideal projection
+(hull test alone, quantile 0.997: 98.85 %, 99.64 %, 2.06°; stage 1 alone: 7.6°; a plane instead of
+the quadratic surface: 3.2°).
 
 Quaternions are ``(n, 4)``, scalar first, any sign (inputs are compared antipodal-aware); angles are
 radians unless a name ends in ``_deg``.
@@ -71,12 +90,14 @@ BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.intp]
 
 #: Version of the :meth:`LocalBoundary.to_arrays` layout.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions :meth:`LocalBoundary.from_arrays` reads (version 1: no surface test).
+READ_VERSIONS = (1, 2)
 
 #: Defaults, set by measurement (``benchmarks/eval_accuracy.py --sweep``; see the docstring of
 #: :class:`LocalBoundary`).
 DEFAULT_K = 32
-DEFAULT_QUANTILE = 0.997
+DEFAULT_QUANTILE = 0.998
 DEFAULT_LEAVE_OUT_S = 0.5
 DEFAULT_N_CALIBRATION = 20000
 DEFAULT_LAND = 1.0
@@ -98,12 +119,31 @@ SHELL_NEIGHBOURS = 48
 #: A principal direction of a shell patch whose variance is below this fraction of the largest is
 #: a normal of the boundary (thin direction). Measured on cone shells: 0.05-0.09.
 FLAT_RATIO = 0.2
+#: A hull distance at most this (radians) means the query lies inside its local hull (Wolfe's
+#: minimum-norm point of a hull that holds the origin is 0 up to rounding).
+INSIDE_TOL = 1e-7
+#: The surface test applies where the interior lies clearly on one side of the fitted patch: the
+#: mean of the query's ``k`` nearest exemplars sits at least this many patch thicknesses (rms
+#: residual of the fitted surface) from the patch centroid, along the normal. A thin slab (a 1-DOF joint's noisy curve) has
+#: shell exemplars on both sides of its mid-surface and keeps the hull test.
+SIDE_FACTOR = 2.0
+#: Fewest calibration patterns on the surface path for the surface test to be calibrated (else the
+#: hull test alone is used).
+SURFACE_MIN = 20
+#: The surface-test quantile is the share of the surface-path calibration patterns the hull test
+#: passes (so the surface test moves the boundary, not the untouched share); clipped below at this.
+SURFACE_MIN_QUANTILE = 0.5
+#: Stage 3 of the correction aims this many ε inside the surface test's boundary before the final
+#: landing search.
+SURFACE_MARGIN = 0.25
 #: Cover radius = this × the largest leave-out nearest-exemplar distance of the calibration: a
 #: rotation farther than that from every exemplar is invalid without solving its hull (no held-out
 #: valid pattern came close to it).
 COVER_FACTOR = 1.5  # cover = COVER_FACTOR · (largest leave-out nearest distance) + ε
 #: The arc search starts this many ε before its target (see LocalBoundary._search).
 PREPOSITION = 4.0
+#: Shell exemplars kept per exemplar beyond one patch, for the surface test's pools.
+SHELL_POOL_EXTRA = 32
 #: Neighbours kept per exemplar for the hull path of the test (see LocalBoundary._neighbour_pools).
 NEIGHBOUR_POOL = 96
 #: Exemplars in the candidate pool of one arc search.
@@ -321,6 +361,93 @@ def _hull_distances(X, E, idx, vec):  # pragma: no cover - compiled
 
 
 @nb.njit(**_JIT)
+def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # pragma: no cover
+    """Signed distance of ``X[r]`` past the quadric fitted to ``S[patch[r]]`` (see
+    :meth:`LocalBoundary._surface_rows`), NaN where the patch is no one-sided surface."""
+    n, m = patch.shape
+    k = near.shape[1]
+    P = np.empty((m, 3))
+    Q = np.empty((k, 3))
+    G = np.empty((6, 6))
+    rhs = np.empty(6)
+    d = np.empty(6)
+    for r in range(n):
+        out[r] = np.nan
+        _tangent_rows(X[r], S, patch[r], P)
+        c = np.zeros(3)
+        for j in range(m):
+            for i in range(3):
+                c[i] += P[j, i]
+        for i in range(3):
+            c[i] /= m
+        C = np.zeros((3, 3))
+        for j in range(m):
+            for a in range(3):
+                for b in range(3):
+                    C[a, b] += (P[j, a] - c[a]) * (P[j, b] - c[b])
+        lam, vecs = np.linalg.eigh(C)
+        if not (lam[0] < flat_ratio * lam[2] and lam[1] >= flat_ratio * lam[2]):
+            continue
+        G[:, :] = 0.0
+        rhs[:] = 0.0
+        for j in range(m):
+            a = b = h = 0.0
+            for i in range(3):
+                u = P[j, i] - c[i]
+                a += u * vecs[i, 2]
+                b += u * vecs[i, 1]
+                h += u * vecs[i, 0]
+            d[0] = 1.0
+            d[1] = a
+            d[2] = b
+            d[3] = a * a
+            d[4] = a * b
+            d[5] = b * b
+            for p in range(6):
+                rhs[p] += d[p] * h
+                for q in range(6):
+                    G[p, q] += d[p] * d[q]
+        tr = 0.0
+        for p in range(6):
+            tr += G[p, p]
+        for p in range(6):
+            G[p, p] += 1e-12 * tr
+        beta = np.linalg.solve(G, rhs)
+        ss = 0.0
+        for j in range(m):
+            a = b = h = 0.0
+            for i in range(3):
+                u = P[j, i] - c[i]
+                a += u * vecs[i, 2]
+                b += u * vecs[i, 1]
+                h += u * vecs[i, 0]
+            f = beta[0] + beta[1] * a + beta[2] * b + beta[3] * a * a + beta[4] * a * b
+            f += beta[5] * b * b
+            ss += (h - f) * (h - f)
+        thickness = math.sqrt(ss / m)
+        a0 = b0 = h0 = 0.0
+        for i in range(3):
+            a0 -= c[i] * vecs[i, 2]
+            b0 -= c[i] * vecs[i, 1]
+            h0 -= c[i] * vecs[i, 0]
+        hs = beta[0] + beta[1] * a0 + beta[2] * b0 + beta[3] * a0 * a0 + beta[4] * a0 * b0
+        hs += beta[5] * b0 * b0
+        ga = beta[1] + 2.0 * beta[3] * a0 + beta[4] * b0
+        gb = beta[2] + beta[4] * a0 + 2.0 * beta[5] * b0
+        height = (h0 - hs) / math.sqrt(1.0 + ga * ga + gb * gb)
+        _tangent_rows(X[r], E, near[r], Q)
+        inward = 0.0
+        for i in range(3):
+            mean = 0.0
+            for j in range(k):
+                mean += Q[j, i]
+            inward += (mean / k - c[i]) * vecs[i, 0]
+        if abs(inward) < side_factor * thickness:
+            continue
+        out[r] = -height if inward > 0.0 else height
+
+
+@nb.njit(**_JIT)
 def _wolfe_rows(P, vec):  # pragma: no cover - compiled
     n = P.shape[0]
     out3 = np.empty(3)
@@ -422,6 +549,22 @@ def _pool_hull_rows(X, near, pools, R, E, k, dist, certified):  # pragma: no cov
         certified[r] = True
         _tangent_rows(y, E, idx, P3)
         dist[r] = math.sqrt(_wolfe(P3, out3))
+
+
+@nb.njit(**_JIT)
+def _pool_knn(X, near, C, pools, R, E, k, out, certified):  # pragma: no cover - compiled
+    """The ``k`` points of ``E`` nearest each ``X[r]``, drawn from the pool ``pools[near[r]]``
+    (every point of ``E`` nearer than ``R[near[r]]`` to the pool's centre, exemplar
+    ``C[near[r]]``), into ``out[r]``; ``certified[r]`` when the triangle inequality proves them the
+    true k nearest (else the row is left for the KD-tree)."""
+    best = np.empty(k)
+    idx = np.empty(k, np.int64)
+    for r in range(X.shape[0]):
+        i = near[r]
+        _k_smallest_in_pool(X[r], E, pools[i], k, best, idx)
+        slack = R[i] - _angle_of_chord2(_chord2(X[r], C[i]))
+        certified[r] = _angle_of_chord2(best[k - 1]) <= slack
+        out[r, :] = idx
 
 
 @nb.njit(**_JIT)
@@ -602,9 +745,11 @@ class LocalBoundary:
         98.90 / 99.42 %; k=32, q=0.997: 98.85 / 99.64 %; k=40, q=0.995: 98.93 / 99.54 %; on the
         union of two cones k=24 is 0.1 point better than 32.
     quantile : float
-        Quantile of the leave-out hull distances taken as ``ε`` (default 0.997): the share of
-        fresh valid inputs that should pass untouched (measured: 0.997 keeps 99.6 % of them at
-        6,000 patterns; 0.995 keeps 99.4 %, with 0.05 point better classification).
+        Quantile of the leave-out hull distances taken as ``ε`` (default 0.998): the share of
+        fresh valid inputs that should pass untouched. Measured on the 90° cone at 6,000 patterns
+        (median of 3 seeds, classification / valid untouched): 0.997: 99.42 / 99.50 %, 0.998:
+        99.38 / 99.66 %, 0.999: 99.03 / 99.84 % (hull test alone: 0.997 kept 99.64 %, 0.995
+        99.42 %).
     leave_out_s : float
         Half-width of the leave-out block in seconds when frame ``times`` are given (default 0.5:
         at 120 Hz neighbouring frames are near-duplicates, so leaving out one frame would calibrate
@@ -625,6 +770,9 @@ class LocalBoundary:
         Maximum boundary-refinement rounds of the correction (default 8; 0 keeps stage 1 only).
         Measured at 6,000 patterns, mean error on invalid inputs: 0 rounds 7.6°, 2: 2.7°, 4: 2.0°,
         8: 1.8°, 12: 1.8°.
+    surface : bool
+        Decide queries just outside their local hull by the **surface test** (default True; see
+        the class notes). False keeps the hull test alone (``d ≤ ε``) everywhere.
     seed : int
         Chooses the calibration patterns; the fit is deterministic for a given seed.
 
@@ -636,6 +784,12 @@ class LocalBoundary:
         Interior radius of each exemplar (radians).
     epsilon_ : float
         Hull-distance tolerance of the test (radians).
+    surface_epsilon_ : float or None
+        Tolerance of the surface test (radians of signed distance past the fitted boundary
+        surface; None: the surface test is off or could not be calibrated).
+    gate_ : float
+        Largest hull distance the surface test may accept (radians): the largest leave-out hull
+        distance of the calibration (at least ``ε``).
     cover_ : float
         Cover radius (radians): farther than this from every exemplar is invalid.
     pole_ : ndarray, shape (4,)
@@ -656,6 +810,7 @@ class LocalBoundary:
         land: float = DEFAULT_LAND,
         min_epsilon_deg: float = DEFAULT_MIN_EPSILON_DEG,
         refine: int = DEFAULT_REFINE,
+        surface: bool = True,
         seed: int = 0,
     ) -> None:
         if isinstance(k, bool) or int(k) != k or k < 1:
@@ -679,10 +834,14 @@ class LocalBoundary:
             raise ValueError(f"Expected `min_epsilon_deg` ≥ 0, got {min_epsilon_deg!r}.")
         self.min_epsilon_deg = float(min_epsilon_deg)
         self.refine = int(refine)
+        self.surface = bool(surface)
         self.seed = int(seed)
+        self.surface_epsilon_: float | None = None
+        self.gate_ = math.inf
         self._index: NearestIndex | None = None
         self._shell: tuple[NearestIndex, Array] | None = None
         self._pools: tuple[NDArray[np.int64], Array] | None = None
+        self._spools: tuple[NDArray[np.int64], Array] | None = None
         self._grid: tuple[Any, ...] | None = None
 
     # ---------------------------------------------------------------------------------- fitting
@@ -723,12 +882,27 @@ class LocalBoundary:
         self._index = NearestIndex(self.exemplars_)
         self._shell = None
         self._pools = None
+        self._spools = None
         self._grid = None
         k = min(self.k, n - 1)
         self.radius_ = self._interior_radii(k)
-        d_cal, d_near, n_cal, block_max = self._leave_out_distances(codes, t, times is not None, k)
+        timed = times is not None
+        d_cal, d_near, n_cal, block_max, cal, kept = self._leave_out_distances(codes, t, timed, k)
         raw = float(np.quantile(d_cal, self.quantile, method="higher"))
         self.epsilon_ = max(raw, math.radians(self.min_epsilon_deg))
+        self.gate_ = max(float(d_cal.max()), self.epsilon_)
+        self.surface_epsilon_ = None
+        s_cal = np.full(d_cal.size, np.nan)
+        if self.surface:
+            s_cal = self._surface_leave_out(cal, kept, d_cal, codes, t, timed, block_max)
+        on = np.isfinite(s_cal)
+        inside = d_cal <= INSIDE_TOL
+        q_surface = None
+        if on.sum() >= SURFACE_MIN:
+            # The surface test rejects as many of the patterns it decides as the hull test did,
+            # so the share of valid inputs left untouched stays the calibrated one.
+            q_surface = max(SURFACE_MIN_QUANTILE, float(np.mean(d_cal[on] <= self.epsilon_)))
+            self.surface_epsilon_ = float(np.quantile(s_cal[on], q_surface, method="higher"))
         # A valid rotation may lie ε outside the hull, so the cover reaches ε past the farthest
         # held-out nearest-exemplar distance (scaled).
         self.cover_ = COVER_FACTOR * float(d_near.max()) + self.epsilon_
@@ -757,6 +931,14 @@ class LocalBoundary:
             "extreme_fraction": float(np.mean(self.radius_ == 0.0)),
             "cover_deg": math.degrees(self.cover_),
             "cover_factor": COVER_FACTOR,
+            "surface": self.surface_epsilon_ is not None,
+            "surface_epsilon_deg": (
+                math.degrees(self.surface_epsilon_) if self.surface_epsilon_ is not None else None
+            ),
+            "surface_quantile": q_surface,
+            "surface_share": float(on.mean()),
+            "inside_share": float(inside.mean()),
+            "gate_deg": math.degrees(self.gate_),
         }
         return self
 
@@ -814,9 +996,65 @@ class LocalBoundary:
         vec = np.empty((n_cal, 3))
         d = _hull_distances(e[cal], e, kept, vec)
         nearest = quat.angle(e[cal], e[kept[:, 0]])
-        return d, nearest, n_cal, block_max
+        return d, nearest, n_cal, block_max, cal, kept
+
+    def _surface_leave_out(
+        self,
+        cal: IntArray,
+        kept: IntArray,
+        d_cal: Array,
+        codes: IntArray,
+        t: Array,
+        timed: bool,
+        block_max: int,
+    ) -> Array:
+        """Surface-test distance of each calibration pattern outside its leave-out hull, with its
+        own block left out of the boundary patch too (NaN: inside its hull, or the hull rule)."""
+        out = np.full(cal.size, np.nan)
+        rows = np.flatnonzero(d_cal > INSIDE_TOL)
+        index, _ = self._shell_index()
+        m = self._patch_size()
+        if rows.size == 0 or m < 6:
+            return out
+        ids = self._shell_ids
+        ci = cal[rows]
+        fetch = min(len(index), m + block_max)
+        sidx, _ = index.query(self.exemplars_[ci], k=fetch)
+        sidx = sidx.reshape(ci.size, fetch)
+        sid = ids[sidx]
+        own = codes[sid] == codes[ci][:, None]
+        if timed:
+            own &= np.abs(t[sid] - t[ci][:, None]) <= self.leave_out_s
+        enough = (~own).sum(axis=1) >= 6
+        rows, ci, sidx, own = rows[enough], ci[enough], sidx[enough], own[enough]
+        if rows.size == 0:
+            return out
+        patch = _first_kept(sidx, ~own, m)
+        out[rows] = self._surface_rows(self.exemplars_[ci], patch, kept[rows])
+        return out
 
     # ---------------------------------------------------------------------------------- testing
+
+    def set_epsilon(self, angle: float) -> None:
+        """Set the test's tolerance to ``angle`` (radians), e.g. a floor for capture noise.
+
+        The surface tolerance, the gate and the cover radius move by the same amount, so the
+        accepted region grows (or shrinks) by ``angle − ε`` on both paths of the test.
+        """
+        self._check_fitted()
+        delta = float(angle) - self.epsilon_
+        self.epsilon_ = float(angle)
+        self.cover_ += delta
+        self.gate_ = max(self.gate_ + delta, self.epsilon_)
+        if self.surface_epsilon_ is not None:
+            self.surface_epsilon_ += delta
+        cal = self.calibration_
+        cal["epsilon"] = self.epsilon_
+        cal["epsilon_deg"] = math.degrees(self.epsilon_)
+        cal["cover_deg"] = math.degrees(self.cover_)
+        cal["gate_deg"] = math.degrees(self.gate_)
+        if self.surface_epsilon_ is not None:
+            cal["surface_epsilon_deg"] = math.degrees(self.surface_epsilon_)
 
     @property
     def threshold_(self) -> float:
@@ -911,6 +1149,15 @@ class LocalBoundary:
                 d[miss], _ = self._hull(x[rest[miss]])
             dist[rest] = d
             valid[rest] = d <= eps
+            if self.surface_epsilon_ is not None:
+                near = rest[(d > INSIDE_TOL) & (d <= self.gate_)]
+                if near.size:
+                    s = self._surface(x[near], i[near])
+                    on = np.isfinite(s)
+                    rows = near[on]
+                    # Reported on the hull distance's scale: ≤ ε exactly when s ≤ ε_s.
+                    dist[rows] = np.maximum(0.0, self.epsilon_ + (s[on] - self.surface_epsilon_))
+                    valid[rows] = dist[rows] <= eps
         return valid, dist
 
     def test(self, x: ArrayLike) -> tuple[BoolArray, Array]:
@@ -926,7 +1173,9 @@ class LocalBoundary:
         valid : ndarray of bool, shape (n,)
         distance : ndarray, shape (n,)
             Norm of the minimum-norm point of the local tangent hull (radians, ≈ the rotation angle
-            to the sampled region); 0 for rows decided on the fast path (inside an interior radius).
+            to the sampled region); 0 for rows decided on the fast path (inside an interior radius);
+            ``ε + s − ε_s`` (clipped at 0) for rows decided by the surface test, ``s`` their signed
+            distance past the fitted boundary surface. ``valid`` is ``distance ≤ ε`` throughout.
         """
         return self._test(_check_rows(x, "x"))
 
@@ -959,14 +1208,98 @@ class LocalBoundary:
         return h
 
     def _shell_index(self) -> tuple[NearestIndex, Array]:
+        """Index and rotations of the boundary-shell exemplars (built on first use, not saved;
+        their exemplar positions in ``_shell_ids``)."""
         if self._shell is None:
             r = self.radius_
-            cut = SHELL_FRACTION * float(np.median(r))
-            pts = self.exemplars_[r <= cut]
+            # Never empty: a region without extreme exemplars (a closed loop) keeps its least
+            # interior ones.
+            cut = max(SHELL_FRACTION * float(np.median(r)), float(r.min()))
+            self._shell_ids = np.flatnonzero(r <= cut)
+            pts = self.exemplars_[self._shell_ids]
             self._shell = (NearestIndex(pts), pts)
         return self._shell
 
-    def _plane_target(self, x: Array, b: Array) -> Array:
+    def _patch_size(self) -> int:
+        """Shell exemplars per fitted boundary patch (:data:`SHELL_SHARE` of the shell, within
+        [:data:`SHELL_MIN`, :data:`SHELL_NEIGHBOURS`])."""
+        index, _ = self._shell_index()
+        return min(SHELL_NEIGHBOURS, max(SHELL_MIN, round(SHELL_SHARE * len(index))), len(index))
+
+    def _surface_rows(self, x: Array, patch: IntArray, near: IntArray) -> Array:
+        """Signed distance of each ``x`` past the boundary surface fitted to its patch (radians).
+
+        ``patch`` (n, m) indexes shell exemplars, ``near`` (n, k) the query's nearest exemplars.
+        In the tangent space at ``x`` the patch's thin principal direction is the normal, a
+        quadratic height field over the two wide directions is fitted by least squares
+        (:func:`_fit_quadric`), and the distance is the height of ``x`` above it over the gradient
+        norm (first-order distance to the surface), positive on the side away from the interior
+        (the mean of ``near``). NaN where the patch is not a surface with the interior on one side
+        (:data:`FLAT_RATIO`, :data:`SIDE_FACTOR`): those rows keep the hull test.
+        """
+        n, m = patch.shape
+        out = np.full(n, np.nan)
+        if n == 0 or m < 6:
+            return out
+        _, pts = self._shell_index()
+        _surface_kernel(
+            np.ascontiguousarray(x),
+            pts,
+            np.ascontiguousarray(patch, dtype=np.int64),
+            self.exemplars_,
+            np.ascontiguousarray(near, dtype=np.int64),
+            FLAT_RATIO,
+            SIDE_FACTOR,
+            out,
+        )
+        return out
+
+    def _surface(self, x: Array, nearest: NDArray[np.intp] | None = None) -> Array:
+        """:meth:`_surface_rows` with each query's nearest patch and exemplars.
+
+        With ``nearest`` (each row's nearest exemplar) both neighbour sets are drawn from that
+        exemplar's pools (:meth:`_neighbour_pools`, :meth:`_shell_pools`) where the triangle
+        inequality certifies them, the rest from the KD-trees: the same sets, fewer tree queries.
+        """
+        index, pts = self._shell_index()
+        m = self._patch_size()
+        n = x.shape[0]
+        k = min(self.k, len(self._check_fitted()))
+        xc = np.ascontiguousarray(x)
+        patch = np.empty((n, m), dtype=np.int64)
+        near = np.empty((n, k), dtype=np.int64)
+        if nearest is None:
+            todo_p = todo_k = np.arange(n)
+        else:
+            i = np.ascontiguousarray(nearest, dtype=np.int64)
+            ok = np.empty(n, dtype=bool)
+            pools, reach = self._shell_pools()
+            _pool_knn(xc, i, self.exemplars_, pools, reach, pts, m, patch, ok)
+            todo_p = np.flatnonzero(~ok)
+            pools, reach = self._neighbour_pools()
+            _pool_knn(xc, i, self.exemplars_, pools, reach, self.exemplars_, k, near, ok)
+            todo_k = np.flatnonzero(~ok)
+        if todo_p.size:
+            patch[todo_p] = index.query(xc[todo_p], k=m)[0].reshape(todo_p.size, m)
+        if todo_k.size:
+            near[todo_k] = self._index.query(xc[todo_k], k=k)[0].reshape(todo_k.size, k)
+        return self._surface_rows(xc, patch, near)
+
+    def _shell_pools(self) -> tuple[NDArray[np.int64], Array]:
+        """Each exemplar's nearest shell exemplars (a patch plus :data:`SHELL_POOL_EXTRA`) and
+        the angle of the last (built on first use, not saved), for :meth:`_surface`."""
+        if self._spools is None:
+            index, _ = self._shell_index()
+            n = self.exemplars_.shape[0]
+            p = min(self._patch_size() + SHELL_POOL_EXTRA, len(index))
+            idx, ang = index.query(self.exemplars_, k=p)
+            reach = np.ascontiguousarray(ang.reshape(n, p)[:, -1])
+            if p == len(index):
+                reach[:] = np.inf
+            self._spools = (np.ascontiguousarray(idx.reshape(n, p), dtype=np.int64), reach)
+        return self._spools
+
+    def _plane_target(self, x: Array, b: Array, offset: float | None = None) -> Array:
         """Foot of each input on the boundary surface fitted around its current correction ``b``.
 
         The boundary near ``b`` is estimated from the nearest boundary-shell exemplars (about a
@@ -980,9 +1313,11 @@ class LocalBoundary:
         inward. A tilt error matters because the error of the foot grows with the input's
         distance (about distance × tilt). With two or three thin directions (a 1-DOF or 2-DOF
         region) the target is the input's projection onto the span of the wide directions.
+        ``offset`` (surface rows only) replaces the ``-ε`` push: the target's height above the
+        fitted surface, toward the input.
         """
         index, pts = self._shell_index()
-        m = min(SHELL_NEIGHBOURS, max(SHELL_MIN, round(SHELL_SHARE * len(index))), len(index))
+        m = self._patch_size()
         n = b.shape[0]
         idx, _ = index.query(b, k=m)
         u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
@@ -1000,38 +1335,29 @@ class LocalBoundary:
 
         surf = np.flatnonzero(thin[:, 0] & ~thin[:, 1]) if m >= 6 else np.zeros(0, np.intp)
         if surf.size:
-            foot[surf] = self._quadric_foot(du[surf], c[surf], vecs[surf], vx[surf] + c[surf])
+            foot[surf] = self._quadric_foot(
+                du[surf], c[surf], vecs[surf], vx[surf] + c[surf], offset
+            )
         return quat.exp_map(foot, base=b)
 
-    def _quadric_foot(self, du: Array, c: Array, vecs: Array, vx: Array) -> Array:
+    def _quadric_foot(
+        self, du: Array, c: Array, vecs: Array, vx: Array, offset: float | None = None
+    ) -> Array:
         """Foot of ``vx`` (tangent vectors at b, origin = b) on the tangent plane of the quadratic
-        height field fitted to the patch ``c + du`` (see :meth:`_plane_target`), ε inward."""
+        height field fitted to the patch ``c + du`` (see :meth:`_plane_target`), moved ``offset``
+        toward ``vx`` (default ``-ε``: ε inward)."""
+        off = -self.epsilon_ if offset is None else float(offset)
         n0, t2, t1 = vecs[:, :, 0], vecs[:, :, 1], vecs[:, :, 2]
-        a = np.einsum("nmi,ni->nm", du, t1)
-        bb = np.einsum("nmi,ni->nm", du, t2)
-        h = np.einsum("nmi,ni->nm", du, n0)
-        design = np.stack([np.ones_like(a), a, bb, a * a, a * bb, bb * bb], axis=2)
-        gram = np.einsum("nmi,nmj->nij", design, design)
-        gram += 1e-12 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
-        beta = np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
+        beta, _ = _fit_quadric(du, vecs)
         a0 = -np.einsum("ni,ni->n", c, t1)  # b (the origin) in the patch's coordinates
         b0 = -np.einsum("ni,ni->n", c, t2)
-        h0 = (
-            beta[:, 0]
-            + beta[:, 1] * a0
-            + beta[:, 2] * b0
-            + beta[:, 3] * a0 * a0
-            + beta[:, 4] * a0 * b0
-            + beta[:, 5] * b0 * b0
-        )
-        ga = beta[:, 1] + 2.0 * beta[:, 3] * a0 + beta[:, 4] * b0
-        gb = beta[:, 2] + beta[:, 4] * a0 + 2.0 * beta[:, 5] * b0
+        h0, ga, gb = _quadric_at(beta, a0, b0)
         p0 = c + a0[:, None] * t1 + b0[:, None] * t2 + h0[:, None] * n0
         normal = n0 - ga[:, None] * t1 - gb[:, None] * t2
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         side = np.einsum("ni,ni->n", normal, vx - p0)
         normal *= np.where(side < 0.0, -1.0, 1.0)[:, None]
-        return vx - (np.abs(side) + self.epsilon_)[:, None] * normal
+        return vx - (np.abs(side) - off)[:, None] * normal
 
     def _bisect_exact(
         self, x: Array, target: Array, halvings: int
@@ -1169,6 +1495,88 @@ class LocalBoundary:
         steps[rows] += n_steps
         return b, steps
 
+    def _margin_search(
+        self, x: Array, target: Array, max_steps: int
+    ) -> tuple[Array, NDArray[np.int64]]:
+        """The point nearest ``x`` on each arc ``x → target`` where the landing test's margin
+        (reported distance − ``land·ε``) changes sign, by regula falsi with the Illinois
+        modification on the full test (``x`` fails, ``target`` passes). Returns the passing end of
+        each final bracket (it passes the landing test) and the evaluations spent per row."""
+        n = x.shape[0]
+        tol = self.land * self.epsilon_
+        arc = quat.angle(x, target)
+        lo, hi = np.zeros(n), np.ones(n)
+        f_lo = self._test(x, tol)[1] - tol
+        f_hi = self._test(target, tol)[1] - tol
+        f_lo = np.maximum(f_lo, 1e-15)  # x fails: a positive margin
+        f_hi = np.minimum(f_hi, 0.0)
+        side = np.zeros(n, dtype=np.int64)  # which end moved last (Illinois): −1 lo, +1 hi
+        steps = np.zeros(n, dtype=np.int64)
+        active = np.flatnonzero((hi - lo) * arc > SEARCH_TOLERANCE)
+        for _ in range(max_steps):
+            if active.size == 0:
+                break
+            a, b_ = lo[active], hi[active]
+            fa, fb = f_lo[active], f_hi[active]
+            t = b_ - fb * (b_ - a) / (fb - fa)
+            span = b_ - a
+            t = np.clip(t, a + 0.02 * span, b_ - 0.02 * span)
+            q = quat.slerp(x[active], target[active], t)
+            ok, dist = self._test(q, tol)
+            f = dist - tol
+            steps[active] += 1
+            passed = ok
+            # Illinois: the end kept twice in a row has its margin halved.
+            keep_lo = passed & (side[active] == 1)
+            keep_hi = ~passed & (side[active] == -1)
+            f_lo[active[keep_lo]] *= 0.5
+            f_hi[active[keep_hi]] *= 0.5
+            hi[active[passed]] = t[passed]
+            f_hi[active[passed]] = np.minimum(f[passed], 0.0)
+            lo[active[~passed]] = t[~passed]
+            f_lo[active[~passed]] = np.maximum(f[~passed], 1e-15)
+            side[active] = np.where(passed, 1, -1)
+            active = active[(hi[active] - lo[active]) * arc[active] > SEARCH_TOLERANCE]
+        out = quat.slerp(x, target, hi)
+        # hi is a passing point (or the target); re-check rows whose slerp rounding failed.
+        bad = np.flatnonzero(~self._test(out, tol)[0])
+        out[bad] = target[bad]
+        return quat.align_hemisphere(out, x), steps
+
+    def _surface_landing(
+        self, x: Array, b: Array, steps: NDArray[np.int64], rounds: int, halvings: int
+    ) -> tuple[Array, NDArray[np.int64]]:
+        """Stage 3: land each correction on the boundary of the surface test.
+
+        Stages 1–2 land on the hull test's boundary, which the surface test may still reject (or
+        pass deeper inside than needed). From ``b`` the foot of ``x`` on the fitted boundary
+        surface shifted to :data:`SURFACE_MARGIN` ``·ε`` inside the surface test's boundary is
+        iterated as in :meth:`_refine`; the first of (that target, ``b``, the nearest exemplar)
+        that passes the landing test is the end of a dichotomic search from ``x``. ``b`` is kept
+        where it passes and is nearer ``x`` than that landing.
+        """
+        offset = self.surface_epsilon_ - SURFACE_MARGIN * self.epsilon_
+        tgt = b.copy()
+        active = np.arange(x.shape[0])
+        for _ in range(rounds):
+            foot = self._plane_target(x[active], tgt[active], offset)
+            moved = quat.angle(tgt[active], foot)
+            tgt[active] = foot
+            active = active[moved > REFINE_STOP]
+            if active.size == 0:
+                break
+        ok_t = self._land(tgt)
+        ok_b = self._land(b)
+        cand = np.where(ok_t[:, None], tgt, b)
+        lost = np.flatnonzero(~ok_t & ~ok_b)
+        if lost.size:
+            i, _ = self._check_fitted().query(x[lost], k=1)
+            cand[lost] = self.exemplars_[i]
+        land, n_steps = self._margin_search(x, cand, halvings + 2)
+        keep_b = ok_b & (quat.angle(x, b) <= quat.angle(x, land))
+        out = np.where(keep_b[:, None], b, land)
+        return out, steps + np.where(keep_b, 0, n_steps)
+
     def correct(
         self, x: ArrayLike, *, halvings: int = 20, refine: int | None = None
     ) -> CorrectionResult:
@@ -1216,6 +1624,8 @@ class LocalBoundary:
             ang = quat.angle(xb, b)
             if halvings > 0 and rounds > 0:
                 b, steps = self._refine(xb, b, ang, steps, rounds, halvings, pool)
+            if halvings > 0 and self.surface_epsilon_ is not None:
+                b, steps = self._surface_landing(xb, b, steps, max(rounds, 1), halvings)
             out[bad] = b
             used[bad] = steps
         # Valid rows are the input as given, bitwise (normalising a unit quaternion can move its
@@ -1242,7 +1652,8 @@ class LocalBoundary:
         Returns
         -------
         dict of str to ndarray
-            ``exemplars (N, 4)``, ``radius (N,)``, ``pole (4,)``, ``epsilon ()``, ``cover ()``, ``params (8,)``
+            ``exemplars (N, 4)``, ``radius (N,)``, ``pole (4,)``, ``epsilon ()``, ``cover ()``,
+            ``surface (3,)`` (surface tolerance or NaN, gate, the ``surface`` switch), ``params (8,)``
             (k, quantile, leave_out_s, n_calibration, land, min_epsilon_deg, refine, seed), ``format_version ()``, and
             ``calibration``, the JSON text of :attr:`calibration_` (a 0-d unicode array).
         """
@@ -1254,6 +1665,13 @@ class LocalBoundary:
             "pole": self.pole_,
             "epsilon": np.array(self.epsilon_),
             "cover": np.array(self.cover_),
+            "surface": np.array(
+                [
+                    np.nan if self.surface_epsilon_ is None else self.surface_epsilon_,
+                    self.gate_,
+                    float(self.surface),
+                ]
+            ),
             "params": np.array(
                 [
                     self.k,
@@ -1293,11 +1711,13 @@ class LocalBoundary:
         if missing:
             raise ValueError(f"LocalBoundary arrays lack {missing}.")
         version = int(np.asarray(arrays["format_version"]))
-        if version != FORMAT_VERSION:
+        if version not in READ_VERSIONS:
             raise ValueError(
                 f"LocalBoundary arrays have format version {version}; this version reads "
-                f"{FORMAT_VERSION}."
+                f"{', '.join(map(str, READ_VERSIONS))}."
             )
+        if version >= 2 and "surface" not in arrays:
+            raise ValueError("LocalBoundary arrays lack ['surface'].")
         k, q, lo, ncal, land, min_eps, refine, seed = (
             float(v) for v in np.asarray(arrays["params"])
         )
@@ -1316,6 +1736,13 @@ class LocalBoundary:
         out.pole_ = np.asarray(arrays["pole"], dtype=np.float64)
         out.epsilon_ = float(np.asarray(arrays["epsilon"]))
         out.cover_ = float(np.asarray(arrays["cover"]))
+        if version >= 2:
+            eps_s, gate, switch = (float(v) for v in np.asarray(arrays["surface"], dtype=float))
+            out.surface = bool(switch)
+            out.surface_epsilon_ = None if math.isnan(eps_s) else eps_s
+            out.gate_ = gate
+        else:  # written before the surface test: the hull test alone
+            out.surface = False
         out.calibration_ = json.loads(str(np.asarray(arrays["calibration"])))
         if out.exemplars_.ndim != 2 or out.radius_.shape != out.exemplars_.shape[:1]:
             raise ValueError(
@@ -1337,6 +1764,38 @@ class LocalBoundary:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
+
+
+def _fit_quadric(du: Array, vecs: Array) -> Array:
+    """Least-squares quadratic height ``h = β·(1, a, b, a², ab, b²)`` of the patch points ``du``
+    (n, m, 3; centred) over their two wide principal directions ``vecs[:, :, 2]`` (a) and
+    ``vecs[:, :, 1]`` (b), height along ``vecs[:, :, 0]``. Returns β, shape (n, 6), and the rms
+    residual of the fit (the patch's thickness about the surface), shape (n,)."""
+    n0, t2, t1 = vecs[:, :, 0], vecs[:, :, 1], vecs[:, :, 2]
+    a = np.einsum("nmi,ni->nm", du, t1)
+    bb = np.einsum("nmi,ni->nm", du, t2)
+    h = np.einsum("nmi,ni->nm", du, n0)
+    design = np.stack([np.ones_like(a), a, bb, a * a, a * bb, bb * bb], axis=2)
+    gram = np.einsum("nmi,nmj->nij", design, design)
+    gram += 1e-12 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
+    beta = np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
+    resid = h - np.einsum("nmi,ni->nm", design, beta)
+    return beta, np.sqrt(np.mean(resid * resid, axis=1))
+
+
+def _quadric_at(beta: Array, a: Array, b: Array) -> tuple[Array, Array, Array]:
+    """Height and its two partial derivatives of the quadratic ``beta`` at ``(a, b)``."""
+    h = (
+        beta[:, 0]
+        + beta[:, 1] * a
+        + beta[:, 2] * b
+        + beta[:, 3] * a * a
+        + beta[:, 4] * a * b
+        + beta[:, 5] * b * b
+    )
+    ga = beta[:, 1] + 2.0 * beta[:, 3] * a + beta[:, 4] * b
+    gb = beta[:, 2] + beta[:, 4] * a + 2.0 * beta[:, 5] * b
+    return h, ga, gb
 
 
 def _drop_self(idx: IntArray, k: int) -> IntArray:

@@ -333,8 +333,120 @@ def test_grid_and_pool_paths_match_the_tree(cone):
     i2, a2 = lb._index.query(x, k=1)
     np.testing.assert_array_equal(i1, i2)
     np.testing.assert_allclose(a1, a2, atol=1e-12)
-    _, d = lb._test(x)
+    eps_s = lb.surface_epsilon_
+    lb.surface_epsilon_ = None  # the hull distances themselves, without the surface test
+    try:
+        _, d = lb._test(x)
+    finally:
+        lb.surface_epsilon_ = eps_s
     hull_rows = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.cover_)
     assert hull_rows.sum() > 100
     d_tree, _ = lb._hull(x[hull_rows])
     np.testing.assert_array_equal(d[hull_rows], d_tree)
+
+
+# ------------------------------------------------------------------------------------ surface test
+
+
+@pytest.fixture(scope="module")
+def cone90():
+    """The issue's reference: 90° free-twist cone, 6,000 valid patterns, 4,000 mixed inputs."""
+    lim = limits.SwingCone(AXIS, 90.0)
+    train = limits.sample_virtual_limb(6000, lim, "valid", seed=11).quaternions
+    test = limits.sample_virtual_limb(4000, lim, "mixed", seed=12)
+    return lim, train, test, LocalBoundary(seed=0).fit(train)
+
+
+def test_surface_test_is_calibrated_and_recorded(cone90):
+    lb = cone90[3]
+    cal = lb.calibration_
+    assert cal["surface"] is True and lb.surface_epsilon_ is not None
+    assert cal["surface_epsilon_deg"] == pytest.approx(np.degrees(lb.surface_epsilon_))
+    # Only patterns outside their leave-out hull take the surface path (a few %).
+    assert 0.005 < cal["surface_share"] < 0.1
+    assert cal["inside_share"] + cal["surface_share"] <= 1.0
+    assert lb.gate_ >= lb.epsilon_
+    assert 0.5 <= cal["surface_quantile"] < 1.0
+
+
+def test_surface_test_beats_the_hull_test_on_the_saddle_boundary(cone90):
+    # The 90° cone's boundary (w² + z² = ½, a Clifford torus) curves both ways: a convex hull of
+    # neighbours bulges out of the region along one direction, a fitted quadric does not.
+    lim, train, test, lb = cone90
+    hull = LocalBoundary(seed=0, surface=False).fit(train)
+    assert hull.surface_epsilon_ is None and hull.calibration_["surface"] is False
+    truth = test.valid
+    ok_s, ok_h = lb.is_valid(test.quaternions), hull.is_valid(test.quaternions)
+    acc_s, acc_h = np.mean(ok_s == truth), np.mean(ok_h == truth)
+    assert acc_s >= acc_h + 0.002, (acc_s, acc_h)
+    assert acc_s >= 0.99
+    assert np.mean(ok_s[truth]) >= 0.99  # valid inputs still pass
+    # What the surface test still accepts outside the region lies close to it.
+    out = np.degrees(lim.distance(test.quaternions[ok_s & ~truth]))
+    assert out.size == 0 or out.max() < 2.0
+
+
+def test_surface_distance_is_on_the_threshold_scale(cone90):
+    _, _, test, lb = cone90
+    valid, dist = lb.test(test.quaternions)
+    np.testing.assert_array_equal(valid, dist <= lb.threshold_)
+    assert np.all(dist >= 0.0)
+
+
+def test_surface_corrections_pass_and_land_on_the_boundary(cone90):
+    lim, _, test, lb = cone90
+    x = test.quaternions[~test.valid][:600]
+    res = lb.correct(x)
+    assert res.resolved.all()
+    assert lb.is_valid(res.quaternions).all()
+    err = np.degrees(quat.angle(res.quaternions, lim.project(x)))
+    assert err.mean() < 3.0
+    # On the boundary, not deep inside: stepping 0.5° further toward the input fails the test.
+    moved = quat.angle(res.quaternions, x)
+    far = moved > np.radians(1.0)
+    assert far.mean() > 0.5
+    back = quat.slerp(res.quaternions[far], x[far], np.radians(0.5) / moved[far])
+    assert np.mean(~lb.is_valid(back)) > 0.9
+
+
+def test_surface_path_off_for_a_thin_slab():
+    # A noisy hinge: shell exemplars lie on both sides of the mid-surface, so no side is
+    # "inside" and the hull test decides.
+    rng = np.random.default_rng(5)
+    ang = np.radians(rng.uniform(-10.0, 120.0, 3000))
+    hinge = np.stack([np.cos(ang / 2), np.sin(ang / 2), 0 * ang, 0 * ang], axis=1)
+    noisy = quat.multiply(hinge, quat.exp_map(rng.normal(scale=np.radians(1.0), size=(3000, 3))))
+    lb = LocalBoundary().fit(noisy)
+    probe = quat.multiply(hinge[:500], quat.from_euler([[0, 6, 0]] * 500, "XYZ"))
+    s = lb._surface(probe)
+    assert np.mean(np.isnan(s)) > 0.9
+    assert not lb.is_valid(probe).any()
+
+
+def test_set_epsilon_moves_both_tolerances(cone90):
+    lb = LocalBoundary.from_arrays(cone90[3].to_arrays())
+    eps, eps_s, cover = lb.epsilon_, lb.surface_epsilon_, lb.cover_
+    lb.set_epsilon(eps + 0.01)
+    assert lb.epsilon_ == eps + 0.01
+    assert lb.surface_epsilon_ == pytest.approx(eps_s + 0.01)
+    assert lb.cover_ == pytest.approx(cover + 0.01)
+    assert lb.calibration_["epsilon_deg"] == pytest.approx(np.degrees(eps + 0.01))
+
+
+def test_version_1_arrays_load_as_the_hull_test(cone90):
+    lb = cone90[3]
+    arrays = lb.to_arrays()
+    del arrays["surface"]
+    arrays["format_version"] = np.array(1)
+    old = LocalBoundary.from_arrays(arrays)
+    assert old.surface_epsilon_ is None
+    x = cone90[2].quaternions[:800]
+    hull = LocalBoundary(seed=0, surface=False).fit(cone90[1])
+    np.testing.assert_array_equal(old.is_valid(x), hull.is_valid(x))
+
+
+def test_pooled_surface_neighbours_match_the_tree(cone90):
+    _, _, test, lb = cone90
+    x = np.concatenate([test.quaternions, -test.quaternions[:300]])
+    i, _ = lb._nearest1(x)
+    np.testing.assert_array_equal(lb._surface(x, i), lb._surface(x))
