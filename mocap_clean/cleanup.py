@@ -30,8 +30,10 @@ __all__ = ["TEMPORAL_RULE", "clean", "excursions", "node_coverage"]
 #: pass, two glitches a frame apart (a flip, one clean frame, a flip: three large steps among the
 #: six neighbours of each) hid each other's jumps; with the slower side alone as the final test, a
 #: motion's onset (slow before, fast after) would be a jump. Measured on
-#: ``benchmarks/eval_accuracy.py --real``, corruption seeds 0–9: min recall CMU 0.967 → 0.967,
-#: GAMES-105 0.961 → 1.000, Theia 0.965 → 1.000, clean cells flagged unchanged.
+#: ``benchmarks/eval_accuracy.py --real``, corruption seeds 0–9, one pass → with the tentative
+#: pass: min recall GAMES-105 0.961 → 1.000, Theia 0.930 → 1.000, CMU 0.967 both (a run next to
+#: the T-pose of frame 0), clean cells flagged 0.00 % both; on all takes of ``../shared/data``
+#: (140,600 steps) 186 → 238 jumps (fast onsets; none of them in a corrected excursion).
 JUMP_MIN_DEG = 5.0
 JUMP_FACTOR = 4.0
 STEP_NEIGHBOURS = 3
@@ -43,11 +45,15 @@ STEP_NEIGHBOURS = 3
 #: longer part).
 MAX_EXCURSION_S = 1.0
 #: At most this many consecutive segments form one two-sided excursion (real motion inside a long
-#: glitch can hold a spurious jump of its own). Shortest candidates are taken first, without
-#: overlaps, and a candidate whose jumps both lead into excursions already taken is not one (its
-#: bridge joins two glitches: on CMU 12_01, the stretches between the T-pose of frame 0 and an
-#: injected run flagged 0.64 % / 0.42 % of the clean cells on seeds 1 / 3, none without). The
-#: constants were set on the real pairs of ``benchmarks/eval_accuracy.py --real``
+#: glitch can hold a spurious jump of its own). Two-sided candidates are taken before one-sided
+#: ones, shortest first, without overlaps, and each jump bounds at most one excursion: a candidate
+#: one of whose jumps already bounds a taken excursion is not one (its bridge is measured against
+#: a glitch). Measured (``--real``, corruption seeds 0–9): shortest first regardless of sides,
+#: without the jump rule, flagged 0.64 % / 0.42 % of CMU 12_01's clean cells on seeds 1 / 3 (the
+#: stretches between the T-pose of frame 0 and an injected run); the jump rule without taking
+#: two-sided candidates first missed runs next to a take's edge (min recall CMU 0.933, Theia
+#: 0.895: a short edge piece took their jump); both together: max 0.00 % on every pair, recall
+#: unchanged. The constants were set on the real pairs of ``benchmarks/eval_accuracy.py --real``
 #: (CMU 12_01: excursions as "short segment shorter than its jump neighbours" missed 14 % of the
 #: corrupted cells; any two-jump short segment, without the bridge test and the failing share,
 #: flagged 3.7 % of the clean cells).
@@ -61,17 +67,20 @@ EXCURSION_FAILING_SHARE = 0.5
 #: ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most BACK_SHARE of the
 #: smaller jump (for a constant offset of the motion they differ by at most its two original
 #: steps). Small glitches (20–40°) stay inside the learned region; this is the evidence left.
-#: Measured (``--real``, corruption seeds 0–9, with the default map trained on seed 0):
-#: STRONG_FACTOR 6 flagged 0.84 % of the Theia training half, 8–10 nothing, 14 missed injected
-#: excursions on GAMES-105 (min recall 0.947; injected in-region excursions jump 12–440 × their
-#: typical step, clean two-sided excursions with agreeing offsets ≤ 7 ×); STRONG_MIN_DEG 5
-#: flagged 0.99 % of Theia's clean cells (5° jumps of the toes), 10–18 nothing (injected jumps ≥
-#: 19.8°); the floor is in degrees per frame, not per second, because a glitch's jump does not
-#: scale with the frame rate while clean steps shrink with it (the factor carries the rate).
-#: BACK_SHARE 0.25 missed an injected Theia excursion (offsets 28 % of its jump apart), 1.0 (off)
-#: flagged 0.96 % of Theia's clean cells on one seed (a stretch between real 25° and 48° jumps of
-#: the upper arm, offsets 93 % of the smaller jump apart). Without the rule, GAMES-105 reached
-#: recall 0.947 (seed 0), min 0.895 over seeds 0–9.
+#: Measured (``--real``, corruption seeds 0–9, the default map trained on seed 0, one constant
+#: changed at a time; min recall and max % of clean cells flagged over the seeds):
+#: STRONG_FACTOR 6 flagged 0.84 % of the uncorrupted Theia training half, 8–10 nothing, 14 lost
+#: recall (min GAMES-105 0.947, Theia 0.965) — injected in-region excursions jump 12–440 × their
+#: typical step, the clean two-sided excursions with agreeing offsets at most 7 ×; STRONG_MIN_DEG
+#: 5 flagged 0.99 % of Theia's clean cells (5° jumps of the toes), 10–18 nothing (the injected
+#: jumps are ≥ 19.8°). The floor is in degrees per frame, not scaled by the frame rate: a
+#: glitch's jump does not shrink with the rate while clean steps do, and the factor, against the
+#: joint's own steps, carries the rate (60 Hz GAMES-105, 85 Hz Theia, 120 Hz CMU, one setting).
+#: BACK_SHARE 0.25 missed an injected Theia excursion (offsets 28 % of its jump apart); without
+#: the share test, 0.96 % of Theia's clean cells were flagged on one seed (a stretch between real
+#: 25° and 48° jumps of the upper arm, offsets 93 % of the smaller jump apart). Without the rule
+#: (the rest as here): min recall CMU 0.933, GAMES-105 0.895, Theia 0.947 (seed 0: GAMES-105
+#: 0.947); with it: 0.967, 1.000, 1.000.
 STRONG_MIN_DEG = 15.0
 STRONG_FACTOR = 10.0
 BACK_SHARE = 0.5
@@ -86,8 +95,8 @@ TEMPORAL_RULE: dict[str, object] = {
     "excursion": "up to max_merge consecutive segments, <= max_excursion_s in all, between two "
     "jumps, whose outer frames join without them (angle(before, after) <= own path + the two "
     "allowed steps); or one segment between a jump and a gap/edge, shorter than the segment "
-    "across the jump; shortest first, no overlaps, none whose two jumps both lead into "
-    "excursions already taken",
+    "across the jump; two-sided first, shortest first, no overlaps, each jump bounding one "
+    "excursion at most",
     "max_excursion_s": MAX_EXCURSION_S,
     "max_merge": MAX_MERGE,
     "excursion_failing_share": EXCURSION_FAILING_SHARE,
@@ -245,16 +254,18 @@ def excursions(
     cand_k.append(seg[one])
     cand_back.append(np.zeros(int(one.sum()), dtype=bool))
     ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
-    # Shortest candidates first, no overlaps: the glitch itself, not a stretch of motion around it;
-    # and not a stretch between two glitches (both its jumps lead into excursions taken).
-    order = np.argsort(rows[ends[ck]] - rows[starts[ci]], kind="stable")
+    # Two-sided candidates first (the stronger evidence), shortest first: the glitch itself, not a
+    # stretch of motion around it; no overlaps, and each jump bounds one excursion at most (the
+    # clean frame between two flips, or a stretch between two glitches, is not one itself).
+    one_sided = np.arange(ci.size) >= ci.size - int(one.sum())
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], one_sided))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs = [], [], []
     for i, k, b in zip(ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), strict=True):
         if taken[i : k + 1].any():  # a few candidates per take: no per-frame loop
             continue
-        if left_jump[i] and right_jump[k] and taken[i - 1] and taken[k + 1]:
-            continue
+        if (left_jump[i] and taken[i - 1]) or (right_jump[k] and taken[min(k + 1, n_seg - 1)]):
+            continue  # one of its jumps already bounds an excursion
         taken[i : k + 1] = True
         group[starts[i] : ends[k] + 1] = len(lefts)
         lefts.append(bool(left_jump[i]))
@@ -353,19 +364,24 @@ def clean(
         maps (the paper's cleanup, unchanged). Real
         glitches are discontinuities, real novel motion is smooth. Per joint, the sign-continuous
         track is split at **jumps** (a step larger than ``max(5°, 4 × the median of the 3 steps
-        on each side of it)``) and gaps; a segment of at most 1 s between two jumps whose outer
-        frames join without it (the angle between the frames before and after is at most the
-        segment's own path plus the two allowed steps), or between a jump and a gap/take edge
-        when the segment across the jump is longer, is an **excursion** (a one-frame flip, a run
-        that jumps out and back). An excursion of which at least half the frames fail the region
-        test is corrected as a whole: its frames get the local-frame offset that maps its ends onto the
-        neighbours across its jumps (slerp-blended across the run, so the run joins both
-        neighbours smoothly), then the map corrects whatever still fails the test; its cells are
-        ``valid`` False, ``corrected`` True. A cell that fails the region test outside any
-        excursion is smooth novel motion: ``novel`` True, ``valid`` False, and not corrected unless
-        ``correct_novel`` (with default-mode maps their correction is then not even computed, so
-        ``unresolved`` is False for them; otherwise it reports whether the map's correction of the
-        cell would fail). The rule and its constants are in ``table.attrs["temporal"]``.
+        on each side of it)``, the median leaving out tentative jumps found against the slower
+        side) and gaps; a segment of at most 1 s between two jumps whose outer frames join
+        without it (the angle between the frames before and after is at most the segment's own
+        path plus the two allowed steps), or between a jump and a gap/take edge when the segment
+        across the jump is longer, is an **excursion** (a one-frame flip, a run that jumps out
+        and back). An excursion is corrected as a whole when at least half its frames fail the
+        region test, or, whatever the region test says, when it **jumps back**: both jumps
+        exceed ``max(15°, 10 × the joint's typical step there)`` and the offsets to the
+        neighbours at its two ends agree (the run is the motion under one constant offset — a
+        small glitch that stays inside the learned region). Its frames get the local-frame offset
+        that maps its ends onto the neighbours across its jumps (slerp-blended across the run, so
+        the run joins both neighbours smoothly), then the map corrects whatever still fails the
+        test; its cells are ``valid`` False, ``corrected`` True. A cell that fails the region
+        test outside the corrected excursions is smooth novel motion: ``novel`` True, ``valid``
+        False, and not corrected unless ``correct_novel`` (with default-mode maps their
+        correction is then not even computed, so ``unresolved`` is False for them; otherwise it
+        reports whether the map's correction of the cell would fail). The rule and its constants
+        are in ``table.attrs["temporal"]`` (:data:`TEMPORAL_RULE`).
         False: the map's test and correction alone (every failing cell is corrected; ``novel``
         all False).
     correct_novel : bool

@@ -1,4 +1,5 @@
-"""clean(): the frames table, untouched valid cells, gaps, unresolved corrections, joint subsets."""
+"""clean(): the frames table, untouched valid cells, gaps, unresolved corrections, joint subsets;
+the temporal rule (excursions that jump back, also inside the learned region)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mocap_clean import MocapError, ModelSet, Motion, SkeletonMismatchError, clean
-from mocap_clean.cleanup import FRAMES_DTYPES, node_coverage
+from mocap_clean import MocapError, ModelSet, Motion, SkeletonMismatchError, clean, cleanup
+from mocap_clean.cleanup import (
+    FRAMES_DTYPES,
+    STRONG_FACTOR,
+    STRONG_MIN_DEG,
+    excursions,
+    node_coverage,
+)
 from mocap_clean.models import set_threshold
 from mocap_clean.reports import FRAMES_COLUMNS, summarize
 from rigidmap import quaternion as Q
@@ -19,9 +26,10 @@ NAMES = ["Root", "Thigh", "Shin", "Foot"]
 PARENTS = [-1, 0, 1, 2]
 
 
-def synth(n: int, seed: int) -> Motion:
+def synth(n: int, seed: int, speed: float = 1.0) -> Motion:
+    """A 100 Hz take; ``speed`` runs through the same poses that many times faster."""
     rng = np.random.default_rng(seed)
-    t = np.linspace(0, 6 * np.pi, n)
+    t = np.linspace(0, 6 * np.pi * speed, n)
     q = np.empty((n, 4, 4))
     q[:, 0] = Q.random(n, seed=rng)
     for j, span in ((1, 45.0), (2, 60.0), (3, 25.0)):
@@ -269,3 +277,143 @@ def test_default_model_set_save_load_cleans_the_same(default_models, tmp_path):
     pd.testing.assert_frame_equal(a, b)
     np.testing.assert_array_equal(a_motion.quaternions, b_motion.quaternions)
     assert a.corrected.sum() >= 10
+
+
+# ------------------------------------------- temporal rule: excursions that jump back (analytic)
+
+
+def _spin(n: int, deg_per_frame: float) -> np.ndarray:
+    """A rotation about z at a constant speed (degrees per frame), shape (n, 4)."""
+    return Q.exp_map(np.outer(np.deg2rad(deg_per_frame) * np.arange(n), [0.0, 0.0, 1.0]))
+
+
+def _by_speed(deg_per_frame: np.ndarray) -> np.ndarray:
+    """A rotation about z whose step before frame i is ``deg_per_frame[i]`` (first value unused)."""
+    return Q.exp_map(np.outer(np.deg2rad(np.cumsum(deg_per_frame)), [0.0, 0.0, 1.0]))
+
+
+def _offset(x: np.ndarray, frames, deg: float, axis=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """``x`` with a constant local-frame offset (``q·r``) on ``frames``."""
+    out = x.copy()
+    out[frames] = Q.multiply(out[frames], Q.exp_map(np.deg2rad(deg) * np.asarray(axis)))
+    return out
+
+
+def _found(x: np.ndarray, frame_time: float = 1 / 60) -> list[tuple[int, int, bool, bool, bool]]:
+    """(first, last, left jump, right jump, jumps back) of each excursion of a gap-free track."""
+    group, left, right, back = excursions(x, np.arange(x.shape[0]), frame_time)
+    out = []
+    for e in range(left.size):
+        at = np.flatnonzero(group == e)
+        out.append((int(at[0]), int(at[-1]), bool(left[e]), bool(right[e]), bool(back[e])))
+    return sorted(out)
+
+
+@pytest.mark.parametrize(
+    ("speed", "offset_deg", "back"),
+    [
+        (1.0, 25.0, True),  # 25° jumps: above the 15° floor and 10 x the 1°/frame steps
+        (0.2, 20.0, True),
+        (3.0, 25.0, False),  # a jump (> 4 x 3°), but not 10 x the local step: motion could do it
+        (3.0, 40.0, True),
+        (0.2, 10.0, False),  # a jump (> 5°), but below the 15° floor
+    ],
+)
+def test_offset_run_jumps_back_only_far_beyond_the_local_step(speed, offset_deg, back):
+    # Four frames under one constant offset: jump out, jump back. For a spin about z the two
+    # offsets to the neighbours differ by exactly 2 steps (Rz(s)·Rz(s)), well within the allowed.
+    x = _offset(_spin(120, speed), slice(50, 54), offset_deg)
+    assert STRONG_MIN_DEG == 15.0 and STRONG_FACTOR == 10.0  # the cases are set on these
+    assert _found(x) == [(50, 53, True, True, back)]
+
+
+@pytest.mark.parametrize(
+    ("speed", "offset_deg", "drift"),
+    [
+        (3.0, 40.0, None),  # inside, the joint turns about x instead of z: ~40° apart
+        (1.0, 100.0, 2.5),  # 20° apart: within half the jump, beyond the two allowed steps (~15°)
+        (2.0, 40.0, 3.0),  # 25° apart: within the two allowed steps (~26°), beyond half the jump
+    ],
+)
+def test_a_run_that_is_not_the_motion_under_one_offset_does_not_jump_back(speed, offset_deg, drift):
+    # Ten frames jump out and back (the outer frames join), but the offsets to the neighbours at
+    # the two ends disagree: no constant offset explains the run, so it is left to the region
+    # test. ``drift``: the run drifts about y (degrees per frame) on top of the motion.
+    x = _spin(120, speed)
+    if drift is None:
+        turn = np.outer(np.deg2rad(offset_deg + speed * np.arange(10)), [1.0, 0.0, 0.0])
+        x[50:60] = Q.multiply(x[50], Q.exp_map(turn))
+    else:
+        x = _offset(x, slice(50, 60), offset_deg)
+        drifting = np.outer(np.deg2rad(drift) * np.arange(10), [0.0, 1.0, 0.0])
+        x[50:60] = Q.multiply(x[50:60], Q.exp_map(drifting))
+    assert _found(x) == [(50, 59, True, True, False)]
+
+
+def test_a_run_at_the_take_edge_is_taken_before_the_edge_piece():
+    # Frame 0 is clean, frames 1..3 jump out and back: the two-sided run is the excursion, not the
+    # one-frame piece at the edge (a one-sided candidate, shorter, sharing the run's first jump).
+    x = _offset(_spin(120, 1.0), slice(1, 4), 25.0)
+    assert _found(x) == [(1, 3, True, True, True)]
+
+
+def test_two_flips_one_clean_frame_apart_are_two_excursions():
+    # Three large steps among the six neighbours of each hide them from a plain median; the
+    # tentative pass finds them. The clean frame between is not an excursion of its own (its jumps
+    # bound the flips), though its neighbours agree with each other.
+    x = _offset(_offset(_spin(120, 1.0), [50], 150.0), [52], 150.0)
+    assert _found(x) == [(50, 50, True, True, True), (52, 52, True, True, True)]
+
+
+@pytest.mark.parametrize(
+    "speeds",
+    [
+        0.3 + 19.7 * np.sin(np.linspace(0.0, np.pi, 120)) ** 2,  # smooth, up to 20°/frame
+        np.where(np.arange(120) < 60, 0.5, 8.0),  # abrupt onset: slow, then fast
+        np.where((np.arange(120) >= 50) & (np.arange(120) < 54), 20.0, 1.0),  # a burst, no return
+    ],
+    ids=["smooth-fast", "onset", "burst"],
+)
+def test_fast_motion_without_a_return_has_no_excursion(speeds):
+    assert _found(_by_speed(speeds)) == []
+
+
+def test_in_region_jump_excursion_is_corrected_and_joins_its_neighbours(default_models):
+    # A time-shift glitch: frames 100..103 of the shin hold the poses of frames 120..123 (in the
+    # learned region by construction), so the region test alone passes them; the temporal rule
+    # sees two strong jumps (40° and 56° against ~3°/frame) whose offsets agree.
+    m = synth(300, 2)
+    q = m.quaternions.copy()
+    q[100:104, 2] = m.quaternions[120:124, 2]
+    bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
+    _, plain = clean(bad, default_models, temporal=False)
+    shin = (plain.joint == "Shin") & plain.frame.between(100, 103)
+    assert plain[shin].valid.all()  # the premise: inside the learned region
+    cleaned, table = clean(bad, default_models)
+    run = table[(table.joint == "Shin") & table.frame.between(100, 103)]
+    assert run.corrected.all() and not run.valid.any() and not run.novel.any()
+    assert table.corrected.sum() == 4  # nothing else
+    assert table.attrs["temporal"]["strong_factor"] == STRONG_FACTOR
+    err = np.degrees(Q.angle(cleaned.quaternions[100:104, 2], m.quaternions[100:104, 2]))
+    was = np.degrees(Q.angle(bad.quaternions[100:104, 2], m.quaternions[100:104, 2]))
+    assert err.max() < 5.0 and (err < was).all()
+    track = cleaned.quaternions[97:108, 2]
+    assert np.degrees(Q.angle(track[:-1], track[1:])).max() < 6.0  # joins without a jump
+    # without the jump-back evidence (an unreachable floor) the run is left alone
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cleanup, "STRONG_MIN_DEG", 1e9)
+        _, without = clean(bad, default_models)
+    assert not without.corrected.any()
+
+
+@pytest.mark.parametrize("speed", [3.0, 6.0])
+def test_fast_smooth_take_is_not_flagged(default_models, speed):
+    # The trained curve run 3x / 6x faster (steps up to 13° / 22° per frame at 100 Hz): much of
+    # it is novel, none of it is a glitch.
+    fast = synth(300, 2, speed=speed)
+    x = Q.make_continuous(fast.quaternions[:, 1])
+    assert np.degrees(Q.angle(x[:-1], x[1:])).max() > 10.0  # fast: > 1000°/s at 100 Hz
+    cleaned, table = clean(fast, default_models)
+    assert not table.corrected.any()
+    assert (table.valid | table.novel).all()  # nothing flagged invalid
+    assert not cleaned.changed.any()
