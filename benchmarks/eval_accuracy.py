@@ -41,9 +41,9 @@ novel), ``closer`` (% of corrected corrupted cells nearer the original than the 
 alone (``temporal=False``), ``paper+t`` / ``default+t`` = with temporal evidence (the default
 cleanup), ``baseline`` = nearest training frame, 25°. ``--real-seeds N`` repeats the corruption
 with seeds 0..N-1 (the models are trained once, seed 0) and prints the median and the worst case
-per pair × method. Then the same models clean the takes **without** corruptions — the test take
-and each training take — and the share of their cells flagged invalid is printed (all false
-flags: nothing there was corrupted).
+per pair × method. Then the same models clean the takes **without** corruptions — the test take,
+each training take and :data:`EXTRA_CLEAN_TAKES` — and the share of their cells flagged invalid is
+printed (all false flags: nothing there was corrupted).
 
 Usage::
 
@@ -259,6 +259,10 @@ REAL_PAIRS = (
     ("theia", ("c3d/theia_rotation_example.c3d",), None, None),
 )  # fmt: skip
 REAL_MAP = {"n_nodes": 1000, "max_epochs": 10, "max_patterns": 4000}
+#: More takes of a pair's skeleton that :func:`clean_takes` cleans without corruptions (never
+#: trained on): GAMES-105 run_forward is 20 Hz motion upsampled to 60 Hz (speed changes every
+#: third frame), a case temporal rules can mistake for jumps.
+EXTRA_CLEAN_TAKES = {"games105": ("bvh/games105_run_forward.bvh",)}
 REAL_METHODS = ("paper", "paper+t", "default", "default+t", "baseline")
 
 
@@ -444,8 +448,11 @@ def run_real_pair(
     return rows
 
 
-def clean_takes(trained: dict[str, Any], methods: tuple[str, ...] = ("default+t",)) -> list[dict]:
-    """Clean the pair's takes **without** corruptions: the test take and every training take.
+def clean_takes(
+    trained: dict[str, Any], methods: tuple[str, ...] = ("default+t",), root: Path | None = None
+) -> list[dict]:
+    """Clean the pair's takes **without** corruptions: the test take and every training take
+    (and, given ``root``, the pair's :data:`EXTRA_CLEAN_TAKES`).
 
     Every cell of these is clean, so every cell flagged invalid (``valid`` and ``novel`` both
     False) is a false flag. One row per take × method: ``flagged`` / ``novel`` / ``corrected``
@@ -461,6 +468,11 @@ def clean_takes(trained: dict[str, Any], methods: tuple[str, ...] = ("default+t"
             ("test (2nd half)", trained["test"], None),
             ("train (1st half)", trained["train"][0], None),
         ]
+    if root is not None:
+        from mocap_clean import read_motion
+
+        for f in EXTRA_CLEAN_TAKES.get(name, ()):
+            takes.append((f"other:{Path(f).name}", read_motion(root / f), None))
     rows = []
     for label, motion, al in takes:
         for method in methods:
@@ -580,7 +592,7 @@ def main(argv: list[str] | None = None) -> int:
                 for row in run_real_pair(pair, args.data, trained=trained, corruption_seed=cseed):
                     print(format_real(row), flush=True)
                     real_rows.append(row)
-            clean_rows += clean_takes(trained)
+            clean_rows += clean_takes(trained, root=args.data)
         if n_seeds > 1:
             print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
             print(SUMMARY_HEADER)

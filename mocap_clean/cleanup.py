@@ -24,19 +24,18 @@ __all__ = ["TEMPORAL_RULE", "clean", "excursions", "node_coverage"]
 
 #: Temporal evidence (issue 5): a step of a joint's sign-continuous track is a **jump** when its
 #: rotation angle exceeds ``max(JUMP_MIN_DEG, JUMP_FACTOR × the median of the STEP_NEIGHBOURS
-#: steps on each side of it)`` (per frame; steps across a gap are breaks, not jumps), the median
-#: leaving out the **tentative** jumps: steps above ``max(JUMP_MIN_DEG, JUMP_FACTOR × the lower of
-#: the medians of the STEP_NEIGHBOURS steps before and of those after)``. Without the tentative
-#: pass, two glitches a frame apart (a flip, one clean frame, a flip: three large steps among the
-#: six neighbours of each) hid each other's jumps; with the slower side alone as the final test, a
-#: motion's onset (slow before, fast after) would be a jump. Measured on
-#: ``benchmarks/eval_accuracy.py --real``, corruption seeds 0–9, one pass → with the tentative
-#: pass: min recall GAMES-105 0.961 → 1.000, Theia 0.930 → 1.000, CMU 0.967 both (a run next to
-#: the T-pose of frame 0), clean cells flagged 0.00 % both; on all takes of ``../shared/data``
-#: (140,600 steps) 186 → 238 jumps (fast onsets; none of them in a corrected excursion).
+#: steps on each side of it)`` (per frame; steps across a gap are breaks, not jumps). With 3
+#: neighbours a side, two glitches a frame apart (a flip, one clean frame, a flip: three large
+#: steps among the six neighbours of each) hid each other's jumps; 4 a side (three among eight)
+#: does not. Measured on ``benchmarks/eval_accuracy.py --real``, corruption seeds 0–9, 3 → 4: min
+#: recall GAMES-105 0.961 → 1.000, Theia 0.930 → 1.000, CMU 0.967 both (a run next to the T-pose
+#: of frame 0), clean cells flagged 0.00 % both. A first pass of tentative jumps (against the
+#: slower side) left out of a second pass's medians did as well on the pairs but turned the speed
+#: changes of an upsampled take (games105_run_forward, 20 Hz data at 60 Hz) into jumps: 3.86 % of
+#: its cells flagged, against 0.00 % with 4 neighbours.
 JUMP_MIN_DEG = 5.0
 JUMP_FACTOR = 4.0
-STEP_NEIGHBOURS = 3
+STEP_NEIGHBOURS = 4
 #: A segment between jumps/gaps/take edges is an **excursion** when it lasts at most this long
 #: (seconds) and is bounded by jumps on both sides with the frames on either side joining without it
 #: (a glitch jumps out of the motion and back: ``angle(x_before, x_after) ≤`` the segment's own path
@@ -51,12 +50,12 @@ MAX_EXCURSION_S = 1.0
 #: a glitch). Measured (``--real``, corruption seeds 0–9): shortest first regardless of sides,
 #: without the jump rule, flagged 0.64 % / 0.42 % of CMU 12_01's clean cells on seeds 1 / 3 (the
 #: stretches between the T-pose of frame 0 and an injected run); the jump rule without taking
-#: two-sided candidates first missed runs next to a take's edge (min recall CMU 0.933, Theia
-#: 0.895: a short edge piece took their jump); both together: max 0.00 % on every pair, recall
-#: unchanged. The constants were set on the real pairs of ``benchmarks/eval_accuracy.py --real``
-#: (CMU 12_01: excursions as "short segment shorter than its jump neighbours" missed 14 % of the
-#: corrupted cells; any two-jump short segment, without the bridge test and the failing share,
-#: flagged 3.7 % of the clean cells).
+#: two-sided candidates first missed runs next to a take's edge (min recall CMU 0.933, GAMES-105
+#: 0.947, Theia 0.895: a short edge piece took their jump); both together: max 0.00 % on every
+#: pair, recall unchanged. Earlier measurements on the same pairs (CMU 12_01): excursions as
+#: "short segment shorter than its jump neighbours" missed 14 % of the corrupted cells; any
+#: two-jump short segment, without the bridge test and the failing share, flagged 3.7 % of the
+#: clean cells.
 MAX_MERGE = 3
 #: An excursion is corrected when at least this share of its frames fail the region test (a glitch
 #: leaves the learned region; a stretch of real motion split off by spurious jumps mostly does not).
@@ -87,8 +86,7 @@ BACK_SHARE = 0.5
 #: The rule and its constants, recorded in ``table.attrs["temporal"]``.
 TEMPORAL_RULE: dict[str, object] = {
     "jump": "step > max(jump_min_deg, jump_factor * median of the step_neighbours steps on each "
-    "side, tentative jumps left out); tentative: step > max(jump_min_deg, jump_factor * the "
-    "lower of the medians of the step_neighbours steps before and after)",
+    "side)",
     "jump_min_deg": JUMP_MIN_DEG,
     "jump_factor": JUMP_FACTOR,
     "step_neighbours": STEP_NEIGHBOURS,
@@ -192,14 +190,9 @@ def excursions(
     frames = np.diff(rows)
     per = step / frames
     m = per.size
-    h = STEP_NEIGHBOURS
-    # Typical step around each step, itself excluded, so a step is a jump only against the
-    # motion's own local speed. Tentative jumps against the slower side, then the jumps against
-    # the median of both sides without the tentative ones (TEMPORAL_RULE, JUMP_MIN_DEG).
-    near = _windows(per, h)
-    slower = np.fmin(_nanmedian_rows(near[:, :h]), _nanmedian_rows(near[:, h:]))
-    tentative = (frames == 1) & (step > np.maximum(JUMP_MIN_DEG, JUMP_FACTOR * slower))
-    typical = np.nan_to_num(_nanmedian_rows(_windows(np.where(tentative, np.nan, per), h)))
+    # Typical step around each step: the median of its STEP_NEIGHBOURS neighbours on each side
+    # (itself excluded), so a step is a jump only against the motion's own local speed.
+    typical = np.nan_to_num(_nanmedian_rows(_windows(per, STEP_NEIGHBOURS)))
     tau = np.maximum(JUMP_MIN_DEG, JUMP_FACTOR * typical)
     strong = step > np.maximum(STRONG_MIN_DEG, STRONG_FACTOR * typical)
     jump = (frames == 1) & (step > tau)
@@ -363,13 +356,12 @@ def clean(
         whose map is in the default mode (``RigidMap(method="default")``), not for paper-mode
         maps (the paper's cleanup, unchanged). Real
         glitches are discontinuities, real novel motion is smooth. Per joint, the sign-continuous
-        track is split at **jumps** (a step larger than ``max(5°, 4 × the median of the 3 steps
-        on each side of it)``, the median leaving out tentative jumps found against the slower
-        side) and gaps; a segment of at most 1 s between two jumps whose outer frames join
-        without it (the angle between the frames before and after is at most the segment's own
-        path plus the two allowed steps), or between a jump and a gap/take edge when the segment
-        across the jump is longer, is an **excursion** (a one-frame flip, a run that jumps out
-        and back). An excursion is corrected as a whole when at least half its frames fail the
+        track is split at **jumps** (a step larger than ``max(5°, 4 × the median of the 4 steps
+        on each side of it)``) and gaps; a segment of at most 1 s between two jumps whose outer
+        frames join without it (the angle between the frames before and after is at most the
+        segment's own path plus the two allowed steps), or between a jump and a gap/take edge
+        when the segment across the jump is longer, is an **excursion** (a one-frame flip, a run
+        that jumps out and back). An excursion is corrected as a whole when at least half its frames fail the
         region test, or, whatever the region test says, when it **jumps back**: both jumps
         exceed ``max(15°, 10 × the joint's typical step there)`` and the offsets to the
         neighbours at its two ends agree (the run is the motion under one constant offset — a

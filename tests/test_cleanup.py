@@ -358,9 +358,9 @@ def test_a_run_at_the_take_edge_is_taken_before_the_edge_piece():
 
 
 def test_two_flips_one_clean_frame_apart_are_two_excursions():
-    # Three large steps among the six neighbours of each hide them from a plain median; the
-    # tentative pass finds them. The clean frame between is not an excursion of its own (its jumps
-    # bound the flips), though its neighbours agree with each other.
+    # Four large steps in a row: each has three large ones among its neighbours, which a median
+    # of 3 + 3 neighbours does not survive (no jump found), 4 + 4 does. The clean frame between is
+    # not an excursion of its own (its jumps bound the flips), though its neighbours agree.
     x = _offset(_offset(_spin(120, 1.0), [50], 150.0), [52], 150.0)
     assert _found(x) == [(50, 50, True, True, True), (52, 52, True, True, True)]
 
@@ -379,12 +379,12 @@ def test_fast_motion_without_a_return_has_no_excursion(speeds):
 
 
 def test_in_region_jump_excursion_is_corrected_and_joins_its_neighbours(default_models):
-    # A time-shift glitch: frames 100..103 of the shin hold the poses of frames 120..123 (in the
+    # A time-shift glitch: frames 100..103 of the shin hold the poses of frames 130..133 (in the
     # learned region by construction), so the region test alone passes them; the temporal rule
-    # sees two strong jumps (40° and 56° against ~3°/frame) whose offsets agree.
+    # sees two strong jumps (86° and 103° against steps of ~3°) whose offsets agree.
     m = synth(300, 2)
     q = m.quaternions.copy()
-    q[100:104, 2] = m.quaternions[120:124, 2]
+    q[100:104, 2] = m.quaternions[130:134, 2]
     bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
     _, plain = clean(bad, default_models, temporal=False)
     shin = (plain.joint == "Shin") & plain.frame.between(100, 103)

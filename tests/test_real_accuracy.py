@@ -31,9 +31,10 @@ _spec.loader.exec_module(ev)
 MIN_RECALL = 0.95
 MAX_CLEAN_FLAG_PCT = 2.0
 MIN_CLOSER_PCT = 95.0
-#: The same models on the takes without corruptions (test take and training takes): every flagged
-#: cell is a false flag. Measured 0.000 % on every take of every pair (``--real``); the bound leaves
-#: room for a slightly tighter region test, not for a rule that flags clean motion.
+#: The same models on the takes without corruptions (test take, training takes and
+#: ``EXTRA_CLEAN_TAKES``): every flagged cell is a false flag. Measured 0.000 % on every take of
+#: every pair (``--real``); the bound leaves room for a slightly tighter region test, not for a
+#: rule that flags clean motion (a two-pass jump rule flagged 3.86 % of games105_run_forward).
 MAX_CLEAN_TAKE_FLAG_PCT = 0.2
 
 _FIRST = {"cmu": ("bvh", "cmu_01_01.bvh"), "games105": ("bvh", "games105_walk60.bvh"),
@@ -88,12 +89,16 @@ def test_temporal_evidence_turns_false_flags_into_novelty(pair_rows) -> None:
 
 
 def test_default_cleanup_leaves_the_clean_takes_alone(trained) -> None:
-    rows = ev.clean_takes(trained)
+    extra = ev.EXTRA_CLEAN_TAKES.get(trained["name"], ())
+    for f in extra:
+        shared_file(*f.split("/"))
+    rows = ev.clean_takes(trained, root=trained["root"])
     print()
     print(ev.CLEAN_HEADER)
     for row in rows:
         print(ev.format_clean(row))
-    assert len(rows) == 1 + len(trained["train"])  # the test take and every training take
+    # the test take, every training take and the pair's other takes
+    assert len(rows) == 1 + len(trained["train"]) + len(extra)
     for row in rows:
         assert row["cells"] > 0
         assert row["flagged"] <= MAX_CLEAN_TAKE_FLAG_PCT, row
