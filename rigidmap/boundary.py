@@ -130,6 +130,12 @@ SIDE_FACTOR = 2.0
 #: Fewest calibration patterns on the surface path for the surface test to be calibrated (else the
 #: hull test alone is used).
 SURFACE_MIN = 20
+#: ... and the least share of the calibration patterns outside their leave-out hull that must take
+#: the surface path: a boundary sampled densely enough to be a surface. Measured shares: 90° cone
+#: 0.94–1.0 (2,000–20,000 patterns), union of two cones 0.31 / 0.71 (6,000 / 20,000), ellipse
+#: 0.19 / 0.43; real takes (block leave-out on sparse trajectories) 0.02–0.14 on most joints,
+#: where the surface test changed no flag in the real evaluation and only cost time.
+SURFACE_MIN_SHARE = 0.15
 #: The surface-test quantile is the share of the surface-path calibration patterns the hull test
 #: passes (so the surface test moves the boundary, not the untouched share); clipped below at this.
 SURFACE_MIN_QUANTILE = 0.5
@@ -142,6 +148,9 @@ SURFACE_MARGIN = 0.25
 COVER_FACTOR = 1.5  # cover = COVER_FACTOR · (largest leave-out nearest distance) + ε
 #: The arc search starts this many ε before its target (see LocalBoundary._search).
 PREPOSITION = 4.0
+#: Below this median interior radius (radians; 0.5°) the nearest exemplar is found by the KD-tree
+#: alone, without the bucket grid (see LocalBoundary._nearest1).
+GRID_MIN_RADIUS = math.radians(0.5)
 #: Shell exemplars kept per exemplar beyond one patch, for the surface test's pools.
 SHELL_POOL_EXTRA = 32
 #: Neighbours kept per exemplar for the hull path of the test (see LocalBoundary._neighbour_pools).
@@ -898,7 +907,8 @@ class LocalBoundary:
         on = np.isfinite(s_cal)
         inside = d_cal <= INSIDE_TOL
         q_surface = None
-        if on.sum() >= SURFACE_MIN:
+        outside = int((~inside).sum())
+        if on.sum() >= max(SURFACE_MIN, SURFACE_MIN_SHARE * outside):
             # The surface test rejects as many of the patterns it decides as the hull test did,
             # so the share of valid inputs left untouched stays the calibrated one.
             q_surface = max(SURFACE_MIN_QUANTILE, float(np.mean(d_cal[on] <= self.epsilon_)))
@@ -1098,11 +1108,17 @@ class LocalBoundary:
         radius, i.e. for most queries inside the region; the rest go to the KD-tree.
         """
         index = self._check_fitted()
+        rho = float(np.median(self.radius_))
+        if rho < GRID_MIN_RADIUS:
+            # Sparse trajectories (real takes): few queries fall within an interior radius, so the
+            # grid would miss for most of them; the tree alone is faster (measured on CMU 12_01:
+            # 0.26 s against 0.31 s for 157,200 cells).
+            i, ang = index.query(x, k=1)
+            return np.asarray(i, dtype=np.intp).reshape(-1), np.asarray(ang).reshape(-1)
         if self._grid is None:
             from rigidmap import _kernels
 
             pts = np.ascontiguousarray(np.concatenate([self.exemplars_, -self.exemplars_]))
-            rho = float(np.median(self.radius_))
             chord = 2.0 * math.sin(min(max(rho, 1e-3), math.pi) / 4.0)
             g = int(min(32, max(1, math.ceil(4.0 / chord))))
             offsets, items = _kernels.grid_build(pts, g, 2.0 / g, chord)
@@ -1127,9 +1143,12 @@ class LocalBoundary:
         i, d1 = self._nearest1(x)
         fast = d1 <= self.radius_[i] + 1e-12
         far = d1 > self.cover_
-        dist = np.where(far, d1, 0.0)
-        valid = fast.copy()
-        rest = np.flatnonzero(~fast & ~far)
+        # Within ε of an exemplar passes the hull test without solving it (the exemplar is in the
+        # hull, so the hull distance is at most that angle); the surface test may still reject.
+        close = ~fast & ~far & (d1 <= eps) if self.surface_epsilon_ is None else np.zeros_like(far)
+        dist = np.where(far | close, d1, 0.0)
+        valid = fast | close
+        rest = np.flatnonzero(~fast & ~far & ~close)
         if rest.size:
             pools, reach = self._neighbour_pools()
             d = np.empty(rest.size)
@@ -1174,6 +1193,8 @@ class LocalBoundary:
         distance : ndarray, shape (n,)
             Norm of the minimum-norm point of the local tangent hull (radians, ≈ the rotation angle
             to the sampled region); 0 for rows decided on the fast path (inside an interior radius);
+            the angle to the nearest exemplar for rows within ``ε`` of it when the surface test is
+            off (an upper bound of the hull distance: they pass without solving the hull);
             ``ε + s − ε_s`` (clipped at 0) for rows decided by the surface test, ``s`` their signed
             distance past the fitted boundary surface. ``valid`` is ``distance ≤ ε`` throughout.
         """

@@ -339,10 +339,15 @@ def test_grid_and_pool_paths_match_the_tree(cone):
         _, d = lb._test(x)
     finally:
         lb.surface_epsilon_ = eps_s
-    hull_rows = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.cover_)
+    hull_rows = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.cover_) & (a2 > lb.epsilon_)
     assert hull_rows.sum() > 100
     d_tree, _ = lb._hull(x[hull_rows])
     np.testing.assert_array_equal(d[hull_rows], d_tree)
+    # Within ε of the nearest exemplar: reported as that angle, an upper bound of the hull distance.
+    close = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.epsilon_)
+    assert close.sum() > 20
+    np.testing.assert_allclose(d[close], a2[close], atol=1e-12)
+    assert np.all(lb._hull(x[close])[0] <= d[close] + 1e-12)
 
 
 # ------------------------------------------------------------------------------------ surface test
