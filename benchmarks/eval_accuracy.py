@@ -250,29 +250,55 @@ def run_speed(n: int, repeats: int) -> None:
 
 # ------------------------------------------------------------------------------------ real data
 
-#: (name, training files, test file, aliases); ``theia`` trains on the first half of its frames.
+#: (name, training files, test file, aliases). A pair without a test file trains on the first
+#: half of its one take and cleans the second half (:func:`split_take`): ``theia`` (Theia3D
+#: ROTATION poses, 340 frames at 85 Hz) and the two Vicon Plug-in-Gait samples, whose joints are
+#: Euler angles stored as POINT data (:mod:`mocap_clean.io.c3d`, ``kind="angles"``):
+#: ``pig_motion3`` (12 angle points, 293 frames at 100 Hz, no gaps: 146 training frames, about
+#: one gait cycle) and ``pig_sample09`` (10 angle points, 281 frames at 60 Hz, 39 % of the cells
+#: NaN: present only in frames 17–217, knee/ankle/left foot only in 41–187).
 REAL_PAIRS = (
     ("cmu", ("bvh/cmu_01_01.bvh",), "bvh/cmu_12_01_walk.bvh",
      {"LeftHandIndex1": "LFingers", "RightHandIndex1": "RFingers"}),
     ("games105", ("bvh/games105_walk_and_turn_left.bvh", "bvh/games105_idle.bvh"),
      "bvh/games105_walk60.bvh", None),
     ("theia", ("c3d/theia_rotation_example.c3d",), None, None),
+    ("pig_motion3", ("c3d/pig_motion3_ff.c3d",), None, None),
+    ("pig_sample09", ("c3d/pig_plugin_sample09.c3d",), None, None),
 )  # fmt: skip
 REAL_MAP = {"n_nodes": 1000, "max_epochs": 10, "max_patterns": 4000}
+#: ``ModelSet.train`` options of a pair beside :data:`REAL_MAP`. Every Plug-in-Gait angle point
+#: is its own root (parent -1), so the roots are modelled there (as ``pipelines/plugin_gait.toml``
+#: does); the pelvis angles, the pelvis's orientation in the lab (3–6° of motion in these takes),
+#: and the one-axis ``*AbsAnkleAngle`` points of pig_motion3 are kept: they are the joints of
+#: the pipeline, and the measurement shows how the modes handle nearly still and 1-D tracks.
+REAL_TRAIN = {"pig_motion3": {"exclude_root": False}, "pig_sample09": {"exclude_root": False}}
 #: More takes of a pair's skeleton that :func:`clean_takes` cleans without corruptions (never
 #: trained on): GAMES-105 run_forward is 20 Hz motion upsampled to 60 Hz (speed changes every
 #: third frame), a case temporal rules can mistake for jumps.
 EXTRA_CLEAN_TAKES = {"games105": ("bvh/games105_run_forward.bvh",)}
 REAL_METHODS = ("paper", "paper+t", "default", "default+t", "baseline")
+#: Methods of the clean-take check in ``--real`` (``paper`` is what a ``method = "paper"``
+#: pipeline runs: paper-mode maps get no temporal evidence unless asked).
+CLEAN_METHODS = ("paper", "paper+t", "default+t", "baseline")
 
 
-def corrupt(motion: Any, columns: list[int], seed: int, share: float = 0.02) -> tuple:
+def corrupt(
+    motion: Any, columns: list[int], seed: int, share: float = 0.02, *, whole_runs: bool = False
+) -> tuple:
     """Inject corruptions into about ``share`` of the present cells of ``columns``.
 
     Per joint, events are drawn until ``share`` of its frames are hit (no overlaps, one free frame
     around each): 40 % single-frame flips (90–180° about a random axis), 45 % runs of 5–40 frames
     rotated by one constant 45–180° offset, 15 % small excursions (runs of 5–20 frames, 20–40°).
     Rotations are applied in the joint's local frame (``q·r``).
+
+    A run is cut to what is left of the joint's share (``round(share · n_frames)`` cells), so on
+    short takes runs are short: 3 cells per joint on the C3D halves (theia 170 frames, the
+    Plug-in-Gait halves 147 and 164), so no run there is longer than 3 frames. ``whole_runs=True``
+    keeps every drawn length (the last event may take a joint past its share; on the C3D halves
+    about 5–25 % of a joint's cells): a stress test of long runs (``--whole-runs``), not the 2 %
+    protocol the goals are stated on.
 
     Returns
     -------
@@ -292,7 +318,8 @@ def corrupt(motion: Any, columns: list[int], seed: int, share: float = 0.02) -> 
             tries += 1
             kind = rng.choice(3, p=[0.4, 0.45, 0.15])
             length = 1 if kind == 0 else int(rng.integers(5, 41 if kind == 1 else 21))
-            length = min(length, goal - hit) if kind else 1
+            if not whole_runs:
+                length = min(length, goal - hit) if kind else 1
             lo, hi = (90.0, 180.0) if kind == 0 else ((45.0, 180.0) if kind == 1 else (20.0, 40.0))
             start = int(rng.integers(1, max(2, n - length - 1)))
             if used[max(0, start - 1) : start + length + 1].any():
@@ -352,10 +379,30 @@ def load_pair(name: str, root: Path) -> tuple[list[Any], Any, Any]:
     _, train_files, test_file, aliases = next(p for p in REAL_PAIRS if p[0] == name)
     train = [read_motion(root / f) for f in train_files]
     if test_file is None:  # first half / second half of one take
-        whole = train[0]
-        half = whole.n_frames // 2
-        return [whole.select_frames(slice(0, half))], whole.select_frames(slice(half, None)), None
+        first, second = split_take(train[0])
+        return [first], second, None
     return train, read_motion(root / test_file), aliases
+
+
+def split_take(motion: Any) -> tuple[Any, Any]:
+    """The first and second half of a take, split in the middle of its recorded span.
+
+    The span runs from the first to the last frame where any joint is present, so leading and
+    trailing frames that are gaps in every joint do not shift the split (pig_sample09 has no
+    data before frame 17 or after frame 217: split at 117, not 140). For a take present in its
+    first and last frames this is ``n_frames // 2`` (theia, whose ``worldbody`` is never a gap,
+    and pig_motion3).
+
+    Returns
+    -------
+    first, second : Motion
+        Frames ``[0, split)`` and ``[split, n_frames)``.
+    """
+    present = np.flatnonzero(motion.valid.any(axis=1))
+    if present.size < 2:
+        raise ValueError(f"{motion.name}: fewer than two frames with data, cannot split it")
+    split = int(present[0] + present[-1] + 1) // 2
+    return motion.select_frames(slice(0, split)), motion.select_frames(slice(split, None))
 
 
 def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict[str, Any]:
@@ -373,7 +420,9 @@ def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict
     sets: dict[str, Any] = {}
     fit_s: dict[str, float] = {}
     t0 = time.perf_counter()
-    sets["default"] = ModelSet.train(train, method="default", n_jobs=n_jobs, seed=seed, **REAL_MAP)
+    sets["default"] = ModelSet.train(
+        train, method="default", n_jobs=n_jobs, seed=seed, **REAL_MAP, **REAL_TRAIN.get(name, {})
+    )
     fit_s["default"] = fit_s["paper"] = time.perf_counter() - t0
     sets["paper"] = _paper_models(sets["default"])
     t0 = time.perf_counter()
@@ -386,11 +435,13 @@ def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict
 def run_real_pair(
     name: str, root: Path, *, seed: int = 0, methods: tuple[str, ...] = REAL_METHODS,
     n_jobs: int = 2, trained: dict[str, Any] | None = None, corruption_seed: int | None = None,
+    whole_runs: bool = False,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Train, corrupt, clean and score one pair; one row per method (see the module docstring).
 
     ``seed`` seeds the training and, unless ``corruption_seed`` is given, the corruptions;
-    ``trained`` (from :func:`train_pair`) skips the training.
+    ``trained`` (from :func:`train_pair`) skips the training; ``whole_runs`` is passed to
+    :func:`corrupt`.
     """
     from mocap_clean import clean
 
@@ -401,7 +452,7 @@ def run_real_pair(
     some = next(iter(sets.values()))
     names = some.check(test, aliases=aliases)
     cols = some.joint_indices(test, names, aliases=aliases)
-    fr, jo, cq = corrupt(test, cols, cseed)
+    fr, jo, cq = corrupt(test, cols, cseed, whole_runs=whole_runs)
     bad = test.replace_rotations(fr, jo, cq)
     truth = np.zeros((test.n_frames, test.n_joints), dtype=bool)
     truth[fr, jo] = True
@@ -463,7 +514,7 @@ def clean_takes(
     name, sets, aliases = trained["name"], trained["sets"], trained["aliases"]
     takes = [("test", trained["test"], aliases)]
     takes += [(f"train:{Path(str(m.name)).name}", m, None) for m in trained["train"]]
-    if name == "theia":  # the training half is the first half of the test file
+    if next(p for p in REAL_PAIRS if p[0] == name)[2] is None:  # two halves of one take
         takes = [
             ("test (2nd half)", trained["test"], None),
             ("train (1st half)", trained["train"][0], None),
@@ -497,27 +548,33 @@ def clean_takes(
 
 
 REAL_HEADER = (
-    f"{'pair':9s} {'method':10s} {'seed':>4s} {'recall':>7s} {'clean_flag%':>11s} {'novel%':>7s} "
+    f"{'pair':12s} {'method':10s} {'seed':>4s} {'recall':>7s} {'clean_flag%':>11s} {'novel%':>7s} "
     f"{'closer%':>8s} {'err°':>6s} {'clean_s':>8s} {'fit_s':>6s}"
 )
 
 
 def format_real(row: dict[str, Any]) -> str:
     return (
-        f"{row['pair']:9s} {row['method']:10s} {row.get('seed', 0):4d} {row['recall']:7.3f} "
+        f"{row['pair']:12s} {row['method']:10s} {row.get('seed', 0):4d} {row['recall']:7.3f} "
         f"{row['clean_flag']:11.2f} {row['novel']:7.2f} {row['closer']:8.1f} {row['err_deg']:6.1f} "
         f"{row['seconds']:8.2f} {row['fit_s']:6.1f}"
     )
 
 
 SUMMARY_HEADER = (
-    f"{'pair':9s} {'method':10s} {'seeds':>5s} {'recall med':>10s} {'min':>6s} "
-    f"{'clean_flag% med':>15s} {'max':>6s} {'closer% med':>11s} {'min':>6s} {'clean_s med':>11s}"
+    f"{'pair':12s} {'method':10s} {'seeds':>5s} {'recall med':>10s} {'min':>6s} "
+    f"{'clean_flag% med':>15s} {'max':>6s} {'closer% med':>11s} {'min':>6s} {'clean_s med':>11s} "
+    f"{'missed':>6s} {'flagged':>7s}"
 )
 
 
 def summarize_real(rows: list[dict[str, Any]]) -> list[str]:
-    """Median and worst case over the seeds, per pair × method (lines of text)."""
+    """Median and worst case over the seeds, per pair × method (lines of text).
+
+    ``missed`` / ``flagged`` are totals over the seeds: corrupted cells not flagged, and clean
+    cells flagged. On the small C3D pairs (30–60 corrupted cells per seed) one missed cell moves
+    the recall by 0.02–0.03, so these counts say more than the median.
+    """
     out = []
     keys = list(dict.fromkeys((r["pair"], r["method"]) for r in rows))
     for pair, method in keys:
@@ -527,20 +584,22 @@ def summarize_real(rows: list[dict[str, Any]]) -> list[str]:
             return np.array([r[key] for r in sel], dtype=float)
 
         out.append(
-            f"{pair:9s} {method:10s} {len(sel):5d} {np.median(col('recall')):10.3f} "
+            f"{pair:12s} {method:10s} {len(sel):5d} {np.median(col('recall')):10.3f} "
             f"{col('recall').min():6.3f} {np.median(col('clean_flag')):15.2f} "
             f"{col('clean_flag').max():6.2f} {np.nanmedian(col('closer')):11.1f} "
-            f"{np.nanmin(col('closer')):6.1f} {np.median(col('seconds')):11.2f}"
+            f"{np.nanmin(col('closer')):6.1f} {np.median(col('seconds')):11.2f} "
+            f"{round(float(np.sum((1.0 - col('recall')) * col('corrupted')))):6d} "
+            f"{round(float(np.sum(col('clean_flag') / 100.0 * (col('cells') - col('corrupted'))))):7d}"
         )
     return out
 
 
-CLEAN_HEADER = f"{'pair':9s} {'take':28s} {'method':10s} {'flagged%':>9s} {'novel%':>7s} {'corrected%':>10s} {'cells':>7s}"
+CLEAN_HEADER = f"{'pair':12s} {'take':28s} {'method':10s} {'flagged%':>9s} {'novel%':>7s} {'corrected%':>10s} {'cells':>7s}"
 
 
 def format_clean(row: dict[str, Any]) -> str:
     return (
-        f"{row['pair']:9s} {row['take'][:28]:28s} {row['method']:10s} {row['flagged']:9.3f} "
+        f"{row['pair']:12s} {row['take'][:28]:28s} {row['method']:10s} {row['flagged']:9.3f} "
         f"{row['novel']:7.2f} {row['corrected']:10.3f} {row['cells']:7d}"
     )
 
@@ -560,10 +619,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
     )
-    ap.add_argument("--pairs", default="cmu,games105,theia")
+    ap.add_argument("--pairs", default=",".join(p[0] for p in REAL_PAIRS))
     ap.add_argument(
         "--real-seeds", type=int, default=1, metavar="N",
         help="--real: corruption seeds 0..N-1 (models trained once, seed 0); median and min printed",
+    )  # fmt: skip
+    ap.add_argument(
+        "--whole-runs", action="store_true",
+        help="--real: runs keep their drawn 5-40 frames (see corrupt); a stress test, not the 2 %% protocol",
     )  # fmt: skip
     args = ap.parse_args(argv)
     if not (args.synthetic or args.speed or args.sweep or args.real):
@@ -582,17 +645,20 @@ def main(argv: list[str] | None = None) -> int:
         n_seeds = args.real_seeds
         print(
             f"# real captures: ~2 % of cells corrupted, maps {REAL_MAP}, trained with seed 0, "
-            f"corruption seeds 0..{n_seeds - 1}"
+            f"corruption seeds 0..{n_seeds - 1}" + (", whole runs" if args.whole_runs else "")
         )
         print(REAL_HEADER)
         real_rows, clean_rows = [], []
         for pair in args.pairs.split(","):
             trained = train_pair(pair, args.data, seed=0)
             for cseed in range(n_seeds):
-                for row in run_real_pair(pair, args.data, trained=trained, corruption_seed=cseed):
+                for row in run_real_pair(
+                    pair, args.data, trained=trained, corruption_seed=cseed,
+                    whole_runs=args.whole_runs,
+                ):  # fmt: skip
                     print(format_real(row), flush=True)
                     real_rows.append(row)
-            clean_rows += clean_takes(trained, root=args.data)
+            clean_rows += clean_takes(trained, methods=CLEAN_METHODS, root=args.data)
         if n_seeds > 1:
             print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
             print(SUMMARY_HEADER)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -203,12 +204,18 @@ def _copy_pipeline(name: str, tmp_path: Path, nodes: int = 150) -> Path:
     return _write(tmp_path / name, text)
 
 
+# The mode of each shipped C3D pipeline, set by measurement (the reasons are in the files:
+# benchmarks/eval_accuracy.py --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3).
 @pytest.mark.parametrize(
-    ("name", "data"),
-    [("theia_c3d.toml", "theia_rotation_example.c3d"), ("plugin_gait.toml", "pig_motion3_ff.c3d")],
+    ("name", "data", "method"),
+    [
+        ("theia_c3d.toml", "theia_rotation_example.c3d", "default"),
+        ("plugin_gait.toml", "pig_motion3_ff.c3d", "paper"),
+    ],
 )
-def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str) -> None:
+def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str, method: str) -> None:
     shared_file("c3d", data)
+    assert load_pipeline(PIPELINES / name).train.method == method
     pipe = _copy_pipeline(name, tmp_path)
     result = run_pipeline(pipe, progress=False)
     assert result.train.status == "trained"
@@ -217,6 +224,11 @@ def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str) -> None:
     assert len(frames) > 0
     out = tmp_path / "out"
     assert any(out.glob("*/cleaned/*.c3d"))
+    (manifest,) = out.glob("*/model/manifest.json")
+    training = json.loads(manifest.read_text())["training"]
+    assert training["method"] == method
+    if method == "paper":  # paper-mode maps clean without temporal evidence: nothing is novel
+        assert not frames["novel"].any()
     if name == "theia_c3d.toml":
         # the example has NaN poses in frame 0 and frames 336-339: reported as gaps
         gaps = frames[frames["gap"]]

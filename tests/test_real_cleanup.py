@@ -95,6 +95,10 @@ def print_rates(title: str, rates: dict[str, float]) -> None:
 class Outcome:
     recall: float
     closer: float
+    #: Share of the corrupted cells the cleanup reports novel (smooth, outside the region: not
+    #: corrected by default), and share of the corrected corrupted cells nearer the original.
+    novel: float
+    closer_corrected: float
     n_corrupt: int
     n_flagged_clean: int
     rates: dict[str, float]
@@ -161,10 +165,18 @@ def run_case(
     before = Q.angle(corrupt.quaternions[f, j], orig)
     after = Q.angle(back.quaternions[f, j], orig)
     closer = float((after < before).mean()) if len(f) else 0.0
+    cols = models.joint_indices(corrupt, models.joint_names, aliases=aliases)
+    novel = np.zeros_like(mask)
+    novel[:, cols] = table["novel"].to_numpy().reshape(corrupt.n_frames, -1)
+    written = np.zeros_like(mask)
+    written[:, cols] = table["corrected"].to_numpy().reshape(corrupt.n_frames, -1)
+    done = written[f, j]
+    closer_corrected = float((after[done] < before[done]).mean()) if done.any() else 0.0
     rates = false_flag_rates(corrupt, models, flagged, ~mask, aliases)
     return Outcome(
-        recall, closer, int(mask.sum()), int((flagged & ~mask).sum()), rates, table, corrupt
-    )
+        recall, closer, float(novel[mask].mean()), closer_corrected, int(mask.sum()),
+        int((flagged & ~mask).sum()), rates, table, corrupt,
+    )  # fmt: skip
 
 
 def assert_text_unchanged(src: Path, dst: Path, motion: Motion, flagged: np.ndarray) -> None:
@@ -189,7 +201,8 @@ def assert_text_unchanged(src: Path, dst: Path, motion: Motion, flagged: np.ndar
 def report(title: str, out: Outcome) -> None:
     print(
         f"\n{title}: {out.n_corrupt} corrupted cells, recall {out.recall:.3f}, "
-        f"corrected closer to the original {out.closer:.3f}, "
+        f"corrected closer to the original {out.closer:.3f} (of the written ones "
+        f"{out.closer_corrected:.3f}; {out.novel:.3f} reported novel), "
         f"{out.n_flagged_clean} clean cells flagged"
     )
     print_rates(f"{title} (clean cells of the corrupted copy)", out.rates)
@@ -248,11 +261,26 @@ def _moving_joints(motion: Motion, models: ModelSet, k: int, min_spread: float =
     return cand[:k]
 
 
-def test_theia_c3d_end_to_end(tmp_path):
+#: Both modes run each C3D case: ``pipelines/theia_c3d.toml`` trains in the default mode,
+#: ``pipelines/plugin_gait.toml`` in the paper's (each file says why).
+C3D_METHODS = ("default", "paper")
+
+#: Where the default mode does not reach MIN_CLOSER on the Theia case, what it reaches (asserted,
+#: so a regression fails). The example's own arm tracks hold one-frame steps of 17–55° (l_uarm
+#: frame 27→28: 55°); a corrupted run that contains one is split there by the temporal jump rule,
+#: and the part past it is reported **novel** (smooth and outside the region: flagged, not
+#: corrected by default). Seed 5: 0.198 of the corrupted cells novel, so 0.80 of the flagged ones
+#: come back nearer the original; every corrected one does. Corruption seeds 0–9: 0–0.22 novel.
+#: The paper's mode has no temporal evidence and corrects every flagged cell (1.000).
+THEIA_DEFAULT_MAX_NOVEL = 0.25
+
+
+@pytest.mark.parametrize("method", C3D_METHODS)
+def test_theia_c3d_end_to_end(tmp_path, method):
     _needs_c3d()
     theia = read_motion(shared_file("c3d", "theia_rotation_example.c3d"))
     assert not theia.valid.all(), "the Theia example has gaps"
-    models = ModelSet.train([theia], n_jobs=2, method="paper", **MAP)
+    models = ModelSet.train([theia], n_jobs=2, method=method, **MAP)
     _, table = clean(theia, models)
     cols = [theia.joint_index(n) for n in models.joint_names]
     gaps = table.gap.to_numpy().reshape(theia.n_frames, -1)
@@ -277,17 +305,26 @@ def test_theia_c3d_end_to_end(tmp_path):
         compare_text=False,
         float32_descendants=True,
     )
-    report("theia corrupted", out)
+    report(f"theia corrupted ({method})", out)
     assert out.recall >= MIN_RECALL
-    assert out.closer >= MIN_CLOSER
+    assert out.closer_corrected >= MIN_CLOSER
+    if method == "default":
+        if out.closer < MIN_CLOSER:
+            print(f"GAP: theia (default) closer {out.closer:.3f} < goal {MIN_CLOSER}")
+        assert out.novel <= THEIA_DEFAULT_MAX_NOVEL, out.novel
+        # flagged and not written = reported novel: nothing corrupted is hidden or left unsaid
+        assert out.closer >= 1.0 - out.novel - 0.01
+    else:
+        assert out.closer >= MIN_CLOSER
     assert out.table.gap.sum() == table.gap.sum()
 
 
-def test_plugin_gait_c3d_end_to_end(tmp_path):
+@pytest.mark.parametrize("method", C3D_METHODS)
+def test_plugin_gait_c3d_end_to_end(tmp_path, method):
     _needs_c3d()
     pig = read_motion(shared_file("c3d", "pig_motion3_ff.c3d"))
     # Every Plug-in-Gait angle is its own root (parent -1), so roots are not excluded here.
-    models = ModelSet.train([pig], exclude_root=False, n_jobs=2, **MAP)
+    models = ModelSet.train([pig], exclude_root=False, n_jobs=2, method=method, **MAP)
     _, table = clean(pig, models)
     print_rates(
         "plug-in-gait (its own frames)",
@@ -296,6 +333,6 @@ def test_plugin_gait_c3d_end_to_end(tmp_path):
     out = run_case(
         models, pig, _moving_joints(pig, models, 5), tmp_path, ".c3d", seed=6, compare_text=False
     )
-    report("plug-in-gait corrupted", out)
+    report(f"plug-in-gait corrupted ({method})", out)
     assert out.recall >= MIN_RECALL
     assert out.closer >= MIN_CLOSER
