@@ -53,6 +53,13 @@ Usage::
     python benchmarks/eval_accuracy.py --sweep
     python benchmarks/eval_accuracy.py --real
     python benchmarks/eval_accuracy.py --real --real-seeds 3   # corruption seeds 0, 1, 2
+    python benchmarks/eval_accuracy.py --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3
+    python benchmarks/eval_accuracy.py --real --pairs theia --real-seeds 3 --whole-runs
+
+Pairs (:data:`REAL_PAIRS`): ``cmu``, ``games105``, and three C3D takes cleaned as halves of one
+take (:func:`split_take`): ``theia``, ``pig_motion3`` and ``pig_sample09`` (Vicon Plug-in-Gait).
+On the C3D halves each joint gets 3 corrupted cells and runs are cut to 3 frames (:func:`corrupt`);
+``--whole-runs`` keeps the drawn run lengths, a stress test beside the 2 % protocol.
 """
 
 from __future__ import annotations
