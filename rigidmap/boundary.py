@@ -154,7 +154,12 @@ GRID_MIN_RADIUS = math.radians(0.5)
 #: Shell exemplars kept per exemplar beyond one patch, for the surface test's pools.
 SHELL_POOL_EXTRA = 32
 #: Neighbours kept per exemplar for the hull path of the test (see LocalBoundary._neighbour_pools).
-NEIGHBOUR_POOL = 96
+#: Queries just outside the region (the correction's searches) need about twice a hull's worth of
+#: pool to be certified: 96 left 28,000 of the 63,000 hull-path rows of correcting 5,000 invalid
+#: cone inputs to the KD-tree, 192 none (same results; int32, 0.8 kB per exemplar).
+NEIGHBOUR_POOL = 192
+#: Shell exemplars kept per row beyond one patch in the refinement's pools (LocalBoundary._shell_pool).
+SHELL_PATCH_POOL = 48
 #: Exemplars in the candidate pool of one arc search.
 POOL = 128
 #: The arc search stops once its bracket is shorter than this (radians of rotation).
@@ -454,6 +459,134 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
         if abs(inward) < side_factor * thickness:
             continue
         out[r] = -height if inward > 0.0 else height
+
+
+@nb.njit(**_JIT)
+def _foot_kernel(X, B, S, patch, eps, offset, flat_ratio, out):  # pragma: no cover - compiled
+    """Foot of ``X[r]`` on the boundary surface fitted to ``S[patch[r]]`` in the tangent space at
+    ``B[r]``, as a unit quaternion into ``out[r]`` (the compiled form of
+    :meth:`LocalBoundary._plane_target`; ``offset`` NaN means the default push of ``ε`` inward)."""
+    n, m = patch.shape
+    U = np.empty((m, 3))
+    C = np.empty((3, 3))
+    G = np.empty((6, 6))
+    rhs = np.empty(6)
+    d = np.empty(6)
+    c = np.empty(3)
+    vx = np.empty(3)
+    coords = np.empty(3)
+    foot = np.empty(3)
+    xb = np.empty((1, 4))
+    xi = np.zeros(1, np.int64)
+    vq = np.empty((1, 3))
+    for r in range(n):
+        b = B[r]
+        _tangent_rows(b, S, patch[r], U)
+        for i in range(3):
+            s = 0.0
+            for j in range(m):
+                s += U[j, i]
+            c[i] = s / m
+        for p in range(3):
+            for q in range(3):
+                s = 0.0
+                for j in range(m):
+                    s += (U[j, p] - c[p]) * (U[j, q] - c[q])
+                C[p, q] = s
+        lam, vecs = np.linalg.eigh(C)
+        for i in range(4):
+            xb[0, i] = X[r, i]
+        _tangent_rows(b, xb, xi, vq)
+        for i in range(3):
+            vx[i] = vq[0, i] - c[i]
+        for j in range(3):
+            coords[j] = vecs[0, j] * vx[0] + vecs[1, j] * vx[1] + vecs[2, j] * vx[2]
+        lim = flat_ratio * lam[2]
+        thin0 = lam[0] < lim
+        thin1 = lam[1] < lim
+        thin2 = lam[2] < lim
+        nrm2 = 0.0
+        for i in range(3):
+            f = c[i]
+            o = 0.0
+            for j in range(3):
+                th = thin0 if j == 0 else (thin1 if j == 1 else thin2)
+                if th:
+                    o += vecs[i, j] * coords[j]
+                else:
+                    f += vecs[i, j] * coords[j]
+            foot[i] = f
+            d[i] = o
+            nrm2 += o * o
+        nrm = math.sqrt(nrm2)
+        if not nrm > 0.0:
+            nrm = 1.0
+        for i in range(3):
+            foot[i] -= eps * d[i] / nrm
+        if m >= 6 and thin0 and not thin1:
+            off = -eps if math.isnan(offset) else offset
+            G[:, :] = 0.0
+            rhs[:] = 0.0
+            for j in range(m):
+                a = 0.0
+                bb = 0.0
+                h = 0.0
+                for i in range(3):
+                    u = U[j, i] - c[i]
+                    a += u * vecs[i, 2]
+                    bb += u * vecs[i, 1]
+                    h += u * vecs[i, 0]
+                d[0] = 1.0
+                d[1] = a
+                d[2] = bb
+                d[3] = a * a
+                d[4] = a * bb
+                d[5] = bb * bb
+                for p in range(6):
+                    rhs[p] += d[p] * h
+                    for q in range(6):
+                        G[p, q] += d[p] * d[q]
+            tr = 0.0
+            for p in range(6):
+                tr += G[p, p]
+            for p in range(6):
+                G[p, p] += 1e-12 * tr
+            beta = np.linalg.solve(G, rhs)
+            a0 = 0.0
+            b0 = 0.0
+            for i in range(3):
+                a0 -= c[i] * vecs[i, 2]
+                b0 -= c[i] * vecs[i, 1]
+            h0 = beta[0] + beta[1] * a0 + beta[2] * b0 + beta[3] * a0 * a0 + beta[4] * a0 * b0
+            h0 += beta[5] * b0 * b0
+            ga = beta[1] + 2.0 * beta[3] * a0 + beta[4] * b0
+            gb = beta[2] + beta[4] * a0 + 2.0 * beta[5] * b0
+            nn = 0.0
+            for i in range(3):
+                d[i] = vecs[i, 0] - ga * vecs[i, 2] - gb * vecs[i, 1]
+                nn += d[i] * d[i]
+            nn = math.sqrt(nn)
+            side = 0.0
+            for i in range(3):
+                d[i] /= nn
+                p0 = c[i] + a0 * vecs[i, 2] + b0 * vecs[i, 1] + h0 * vecs[i, 0]
+                side += d[i] * (vx[i] + c[i] - p0)
+            sg = -1.0 if side < 0.0 else 1.0
+            for i in range(3):
+                foot[i] = (vx[i] + c[i]) - (abs(side) - off) * (d[i] * sg)
+        # exp_map(foot, base=b)
+        a = math.sqrt(foot[0] * foot[0] + foot[1] * foot[1] + foot[2] * foot[2])
+        half = 0.5 * a
+        k = math.sin(half) / a if a > 1e-12 else 0.5
+        qw = math.cos(half)
+        qx = foot[0] * k
+        qy = foot[1] * k
+        qz = foot[2] * k
+        pw, px, py, pz = b[0], b[1], b[2], b[3]
+        out[r, 0] = pw * qw - px * qx - py * qy - pz * qz
+        out[r, 1] = pw * qx + px * qw + py * qz - pz * qy
+        out[r, 2] = pw * qy - px * qz + py * qw + pz * qx
+        out[r, 3] = pw * qz + px * qy - py * qx + pz * qw
 
 
 @nb.njit(**_JIT)
@@ -849,8 +982,8 @@ class LocalBoundary:
         self.gate_ = math.inf
         self._index: NearestIndex | None = None
         self._shell: tuple[NearestIndex, Array] | None = None
-        self._pools: tuple[NDArray[np.int64], Array] | None = None
-        self._spools: tuple[NDArray[np.int64], Array] | None = None
+        self._pools: tuple[NDArray[np.int32], Array] | None = None
+        self._spools: tuple[NDArray[np.int32], Array] | None = None
         self._grid: tuple[Any, ...] | None = None
 
     # ---------------------------------------------------------------------------------- fitting
@@ -1085,7 +1218,7 @@ class LocalBoundary:
         d = _hull_distances(x, self.exemplars_, idx, vec)
         return d, vec
 
-    def _neighbour_pools(self) -> tuple[NDArray[np.int64], Array]:
+    def _neighbour_pools(self) -> tuple[NDArray[np.int32], Array]:
         """Each exemplar's :data:`NEIGHBOUR_POOL` nearest exemplars and the angle of the last
         (built on first use, not saved): the hull path draws a query's neighbours from the pool
         of its nearest exemplar instead of a second tree query."""
@@ -1097,7 +1230,7 @@ class LocalBoundary:
             reach = np.ascontiguousarray(ang.reshape(n, p)[:, -1])
             if p == n:
                 reach[:] = np.inf
-            self._pools = (np.ascontiguousarray(idx.reshape(n, p), dtype=np.int64), reach)
+            self._pools = (np.ascontiguousarray(idx.reshape(n, p), dtype=np.int32), reach)
         return self._pools
 
     def _nearest1(self, x: Array) -> tuple[NDArray[np.intp], Array]:
@@ -1306,7 +1439,7 @@ class LocalBoundary:
             near[todo_k] = self._index.query(xc[todo_k], k=k)[0].reshape(todo_k.size, k)
         return self._surface_rows(xc, patch, near)
 
-    def _shell_pools(self) -> tuple[NDArray[np.int64], Array]:
+    def _shell_pools(self) -> tuple[NDArray[np.int32], Array]:
         """Each exemplar's nearest shell exemplars (a patch plus :data:`SHELL_POOL_EXTRA`) and
         the angle of the last (built on first use, not saved), for :meth:`_surface`."""
         if self._spools is None:
@@ -1317,10 +1450,17 @@ class LocalBoundary:
             reach = np.ascontiguousarray(ang.reshape(n, p)[:, -1])
             if p == len(index):
                 reach[:] = np.inf
-            self._spools = (np.ascontiguousarray(idx.reshape(n, p), dtype=np.int64), reach)
+            self._spools = (np.ascontiguousarray(idx.reshape(n, p), dtype=np.int32), reach)
         return self._spools
 
-    def _plane_target(self, x: Array, b: Array, offset: float | None = None) -> Array:
+    def _plane_target(
+        self,
+        x: Array,
+        b: Array,
+        offset: float | None = None,
+        pool: tuple[Array, NDArray[np.int64], Array] | None = None,
+        rows: NDArray[np.int64] | None = None,
+    ) -> Array:
         """Foot of each input on the boundary surface fitted around its current correction ``b``.
 
         The boundary near ``b`` is estimated from the nearest boundary-shell exemplars (about a
@@ -1336,11 +1476,83 @@ class LocalBoundary:
         region) the target is the input's projection onto the span of the wide directions.
         ``offset`` (surface rows only) replaces the ``-ε`` push: the target's height above the
         fitted surface, toward the input.
+
+        With ``pool`` (see :meth:`_shell_pool`) the patch of row ``j`` is drawn from the pool's
+        row ``rows[j]`` where the triangle inequality certifies it (the same patch as the tree's);
+        the other rows' pools are re-centred at their ``b`` in place. The fit and the foot are
+        computed by the compiled :func:`_foot_kernel` (the numpy form is
+        :meth:`_plane_target_numpy`, kept as the reference the tests compare with).
         """
+        if b.shape[0] == 0:
+            return np.empty((0, 4))
+        bc = np.ascontiguousarray(b)
+        return self._plane_target_numpy(x, bc, offset, self._shell_patches(bc, pool, rows))
+
+    def _plane_target_compiled(self, x: Array, b: Array, offset: float | None = None) -> Array:
+        """:meth:`_plane_target` by the compiled :func:`_foot_kernel` (equal up to rounding; not
+        used by the correction, whose regula falsi searches amplify rounding differences of their
+        targets to the search tolerance — see the report in :func:`_foot_kernel`)."""
+        n = b.shape[0]
+        out = np.empty((n, 4))
+        if n == 0:
+            return out
+        bc = np.ascontiguousarray(b)
+        patch = self._shell_patches(bc, None, None)
+        _, pts = self._shell_index()
+        off = math.nan if offset is None else float(offset)
+        _foot_kernel(np.ascontiguousarray(x), bc, pts, patch, self.epsilon_, off, FLAT_RATIO, out)
+        return out
+
+    def _shell_pool(self, b: Array) -> tuple[Array, NDArray[np.int32], Array]:
+        """Shell exemplars around each ``b`` (n, 4) for :meth:`_plane_target`: ``(centres (n, 4),
+        indices (n, P), radius (n,))``, every shell exemplar nearer the centre than the radius is
+        in the row's pool (:data:`SHELL_PATCH_POOL` beyond one patch)."""
+        index, _ = self._shell_index()
+        n = b.shape[0]
+        p = min(self._patch_size() + SHELL_PATCH_POOL, len(index))
+        idx, ang = index.query(b, k=p)
+        reach = np.ascontiguousarray(ang.reshape(n, p)[:, -1])
+        if p == len(index):
+            reach[:] = np.inf
+        members = np.ascontiguousarray(idx.reshape(n, p), dtype=np.int32)
+        return np.array(b, dtype=np.float64, order="C"), members, reach
+
+    def _shell_patches(
+        self,
+        b: Array,
+        pool: tuple[Array, NDArray[np.int32], Array] | None,
+        rows: NDArray[np.int64] | None,
+    ) -> NDArray[np.int64]:
+        """The :meth:`_patch_size` shell exemplars nearest each ``b`` (n, m), nearest first: from
+        ``pool`` rows ``rows`` where certified, else from the tree (re-centring those pools)."""
         index, pts = self._shell_index()
         m = self._patch_size()
         n = b.shape[0]
-        idx, _ = index.query(b, k=m)
+        if pool is None:
+            return np.ascontiguousarray(index.query(b, k=m)[0].reshape(n, m), dtype=np.int64)
+        centre, members, reach = pool
+        r = np.arange(n, dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
+        patch = np.empty((n, m), dtype=np.int64)
+        ok = np.empty(n, dtype=bool)
+        _pool_knn(b, r, centre, members, reach, pts, m, patch, ok)
+        miss = np.flatnonzero(~ok)
+        if miss.size:
+            c2, mem2, reach2 = self._shell_pool(b[miss])
+            centre[r[miss]] = c2
+            members[r[miss]] = mem2
+            reach[r[miss]] = reach2
+            patch[miss] = mem2[:, :m]
+        return patch
+
+    def _plane_target_numpy(
+        self, x: Array, b: Array, offset: float | None = None, idx: IntArray | None = None
+    ) -> Array:
+        """:meth:`_plane_target` in numpy, on the patches ``idx`` (n, m) (default: the tree's)."""
+        index, pts = self._shell_index()
+        m = self._patch_size()
+        n = b.shape[0]
+        if idx is None:
+            idx, _ = index.query(b, k=m)
         u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
         c = u.mean(axis=1)
         du = u - c[:, None, :]
@@ -1491,8 +1703,9 @@ class LocalBoundary:
         """
         tgt = b.copy()
         active = np.arange(x.shape[0])
+        spool = self._shell_pool(b) if rounds > 0 else None
         for _ in range(rounds):
-            foot = self._plane_target(x[active], tgt[active])
+            foot = self._plane_target(x[active], tgt[active], pool=spool, rows=active)
             moved = quat.angle(tgt[active], foot)
             tgt[active] = foot
             active = active[moved > REFINE_STOP]
@@ -1517,18 +1730,26 @@ class LocalBoundary:
         return b, steps
 
     def _margin_search(
-        self, x: Array, target: Array, max_steps: int
+        self,
+        x: Array,
+        target: Array,
+        max_steps: int,
+        d_x: Array | None = None,
+        d_target: Array | None = None,
     ) -> tuple[Array, NDArray[np.int64]]:
         """The point nearest ``x`` on each arc ``x → target`` where the landing test's margin
         (reported distance − ``land·ε``) changes sign, by regula falsi with the Illinois
         modification on the full test (``x`` fails, ``target`` passes). Returns the passing end of
-        each final bracket (it passes the landing test) and the evaluations spent per row."""
+        each final bracket (it passes the landing test) and the evaluations spent per row.
+
+        ``d_x``, ``d_target``: the test's reported distances of ``x`` and ``target`` when already
+        known (they do not depend on the tolerance with the surface test on), else computed."""
         n = x.shape[0]
         tol = self.land * self.epsilon_
         arc = quat.angle(x, target)
         lo, hi = np.zeros(n), np.ones(n)
-        f_lo = self._test(x, tol)[1] - tol
-        f_hi = self._test(target, tol)[1] - tol
+        f_lo = (self._test(x, tol)[1] if d_x is None else d_x) - tol
+        f_hi = (self._test(target, tol)[1] if d_target is None else d_target) - tol
         f_lo = np.maximum(f_lo, 1e-15)  # x fails: a positive margin
         f_hi = np.minimum(f_hi, 0.0)
         side = np.zeros(n, dtype=np.int64)  # which end moved last (Illinois): −1 lo, +1 hi
@@ -1565,7 +1786,13 @@ class LocalBoundary:
         return quat.align_hemisphere(out, x), steps
 
     def _surface_landing(
-        self, x: Array, b: Array, steps: NDArray[np.int64], rounds: int, halvings: int
+        self,
+        x: Array,
+        b: Array,
+        steps: NDArray[np.int64],
+        rounds: int,
+        halvings: int,
+        d_x: Array | None = None,
     ) -> tuple[Array, NDArray[np.int64]]:
         """Stage 3: land each correction on the boundary of the surface test.
 
@@ -1574,26 +1801,31 @@ class LocalBoundary:
         surface shifted to :data:`SURFACE_MARGIN` ``·ε`` inside the surface test's boundary is
         iterated as in :meth:`_refine`; the first of (that target, ``b``, the nearest exemplar)
         that passes the landing test is the end of a dichotomic search from ``x``. ``b`` is kept
-        where it passes and is nearer ``x`` than that landing.
+        where it passes and is nearer ``x`` than that landing. ``d_x``: the test's distances of
+        ``x`` when known (see :meth:`_margin_search`).
         """
         offset = self.surface_epsilon_ - SURFACE_MARGIN * self.epsilon_
         tgt = b.copy()
         active = np.arange(x.shape[0])
+        spool = self._shell_pool(b) if rounds > 0 else None
         for _ in range(rounds):
-            foot = self._plane_target(x[active], tgt[active], offset)
+            foot = self._plane_target(x[active], tgt[active], offset, pool=spool, rows=active)
             moved = quat.angle(tgt[active], foot)
             tgt[active] = foot
             active = active[moved > REFINE_STOP]
             if active.size == 0:
                 break
-        ok_t = self._land(tgt)
-        ok_b = self._land(b)
+        tol = self.land * self.epsilon_
+        ok_t, d_t = self._test(tgt, tol)
+        ok_b, d_b = self._test(b, tol)
         cand = np.where(ok_t[:, None], tgt, b)
+        d_cand = np.where(ok_t, d_t, d_b)
         lost = np.flatnonzero(~ok_t & ~ok_b)
         if lost.size:
             i, _ = self._check_fitted().query(x[lost], k=1)
             cand[lost] = self.exemplars_[i]
-        land, n_steps = self._margin_search(x, cand, halvings + 2)
+            d_cand[lost] = self._test(cand[lost], tol)[1]
+        land, n_steps = self._margin_search(x, cand, halvings + 2, d_x, d_cand)
         keep_b = ok_b & (quat.angle(x, b) <= quat.angle(x, land))
         out = np.where(keep_b[:, None], b, land)
         return out, steps + np.where(keep_b, 0, n_steps)
@@ -1646,7 +1878,11 @@ class LocalBoundary:
             if halvings > 0 and rounds > 0:
                 b, steps = self._refine(xb, b, ang, steps, rounds, halvings, pool)
             if halvings > 0 and self.surface_epsilon_ is not None:
-                b, steps = self._surface_landing(xb, b, steps, max(rounds, 1), halvings)
+                # The inputs' distances are known from the test above (with the surface test on
+                # they do not depend on the tolerance).
+                b, steps = self._surface_landing(
+                    xb, b, steps, max(rounds, 1), halvings, d_x=dist[bad]
+                )
             out[bad] = b
             used[bad] = steps
         # Valid rows are the input as given, bitwise (normalising a unit quaternion can move its
