@@ -151,6 +151,10 @@ PREPOSITION = 4.0
 #: Below this median interior radius (radians; 0.5°) the nearest exemplar is found by the KD-tree
 #: alone, without the bucket grid (see LocalBoundary._nearest1).
 GRID_MIN_RADIUS = math.radians(0.5)
+#: A leave-out block spans at most this share of its take (``leave_out_s`` is shortened for short
+#: takes): ±0.5 s of a 1.5-s Plug-in-Gait half left out two thirds of it and calibrated ε to
+#: 34–60° (see ``benchmarks/eval_accuracy.py --real --pairs pig_sample09``).
+LEAVE_OUT_MAX_SHARE = 0.2
 #: Shell exemplars kept per exemplar beyond one patch, for the surface test's pools.
 SHELL_POOL_EXTRA = 32
 #: Neighbours kept per exemplar for the hull path of the test (see LocalBoundary._neighbour_pools).
@@ -762,7 +766,9 @@ class LocalBoundary:
     leave_out_s : float
         Half-width of the leave-out block in seconds when frame ``times`` are given (default 0.5:
         at 120 Hz neighbouring frames are near-duplicates, so leaving out one frame would calibrate
-        ``ε`` to the spacing of frames, not of poses).
+        ``ε`` to the spacing of frames, not of poses). A block never spans more than
+        :data:`LEAVE_OUT_MAX_SHARE` of its take: short takes get shorter blocks (recorded as
+        ``leave_out_s_min``).
     n_calibration : int
         Number of training patterns held out (one at a time) to calibrate ``ε`` (default 20,000;
         4,000 left the 0.995 quantile noisy enough to pass only 99.26 % of valid inputs).
@@ -886,6 +892,13 @@ class LocalBoundary:
         if n < 2:
             raise ValueError(f"Expected at least 2 training patterns, got {n}.")
         codes, t = _leave_out_blocks(n, groups, times, self.leave_out_s)
+        # Half-width of each pattern's block: leave_out_s, but a block spans at most
+        # LEAVE_OUT_MAX_SHARE of its take (a short take would otherwise be left out almost whole).
+        span = np.zeros(codes.max() + 1)
+        np.maximum.at(span, codes, t)
+        low = np.full(codes.max() + 1, np.inf)
+        np.minimum.at(low, codes, t)
+        self._half = np.minimum(self.leave_out_s, 0.5 * LEAVE_OUT_MAX_SHARE * (span - low)[codes])
         self.pole_ = quat.mean(p)
         self.exemplars_ = quat.align_hemisphere(p, self.pole_)
         self._index = NearestIndex(self.exemplars_)
@@ -932,6 +945,8 @@ class LocalBoundary:
             ),
             "leave_out_s": self.leave_out_s if times is not None else None,
             "leave_out_block_max": int(block_max),
+            "leave_out_max_share": LEAVE_OUT_MAX_SHARE,
+            "leave_out_s_min": float(self._half.min()) if times is not None else None,
             "n_exemplars": int(n),
             "n_calibration": int(n_cal),
             "seed": self.seed,
@@ -985,8 +1000,8 @@ class LocalBoundary:
         if timed:
             order = np.lexsort((t, codes))
             key_c, key_t = codes[order], t[order]
-            lo = _sorted_bound(key_c, key_t, codes[cal], t[cal] - self.leave_out_s, "left")
-            hi = _sorted_bound(key_c, key_t, codes[cal], t[cal] + self.leave_out_s, "right")
+            lo = _sorted_bound(key_c, key_t, codes[cal], t[cal] - self._half[cal], "left")
+            hi = _sorted_bound(key_c, key_t, codes[cal], t[cal] + self._half[cal], "right")
             block = hi - lo
         else:
             block = np.bincount(codes, minlength=codes.max() + 1)[codes[cal]]
@@ -1001,7 +1016,7 @@ class LocalBoundary:
         idx = idx.reshape(n_cal, fetch)
         out = codes[idx] == codes[cal][:, None]
         if timed:
-            out &= np.abs(t[idx] - t[cal][:, None]) <= self.leave_out_s
+            out &= np.abs(t[idx] - t[cal][:, None]) <= self._half[cal][:, None]
         kept = _first_kept(idx, ~out, k)
         vec = np.empty((n_cal, 3))
         d = _hull_distances(e[cal], e, kept, vec)
@@ -1034,7 +1049,7 @@ class LocalBoundary:
         sid = ids[sidx]
         own = codes[sid] == codes[ci][:, None]
         if timed:
-            own &= np.abs(t[sid] - t[ci][:, None]) <= self.leave_out_s
+            own &= np.abs(t[sid] - t[ci][:, None]) <= self._half[ci][:, None]
         enough = (~own).sum(axis=1) >= 6
         rows, ci, sidx, own = rows[enough], ci[enough], sidx[enough], own[enough]
         if rows.size == 0:

@@ -455,3 +455,19 @@ def test_pooled_surface_neighbours_match_the_tree(cone90):
     x = np.concatenate([test.quaternions, -test.quaternions[:300]])
     i, _ = lb._nearest1(x)
     np.testing.assert_array_equal(lb._surface(x, i), lb._surface(x))
+
+
+def test_leave_out_block_is_capped_for_a_short_take():
+    # 1.5 s at 100 Hz: a ±0.5 s block would hold two thirds of the take.
+    from rigidmap.boundary import LEAVE_OUT_MAX_SHARE
+
+    q = _take(150, 100.0, seed=3)
+    times = np.arange(150) / 100.0
+    lb = LocalBoundary(n_calibration=150, leave_out_s=0.5).fit(q, times=times)
+    half = lb.calibration_["leave_out_s_min"]
+    assert half == pytest.approx(0.5 * LEAVE_OUT_MAX_SHARE * times[-1])
+    assert lb.calibration_["leave_out_block_max"] <= round(2 * half * 100) + 1
+    # A long take keeps the full ±0.5 s.
+    q2 = _take(2400, 120.0, seed=7)
+    long = LocalBoundary(n_calibration=300).fit(q2, times=np.arange(2400) / 120.0)
+    assert long.calibration_["leave_out_s_min"] == pytest.approx(0.5)

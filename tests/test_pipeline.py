@@ -210,7 +210,7 @@ def _copy_pipeline(name: str, tmp_path: Path, nodes: int = 150) -> Path:
     ("name", "data", "method"),
     [
         ("theia_c3d.toml", "theia_rotation_example.c3d", "default"),
-        ("plugin_gait.toml", "pig_motion3_ff.c3d", "paper"),
+        ("plugin_gait.toml", "pig_motion3_ff.c3d", "default"),
     ],
 )
 def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str, method: str) -> None:

@@ -44,13 +44,10 @@ MIN_CLOSER_PCT = 95.0
 MAX_CLEAN_TAKE_FLAG_PCT = 0.2
 
 #: Where the recall goal is not reached at corruption seed 0, what is (asserted, so a regression
-#: fails). pig_sample09 (Plug-in-Gait, 60 Hz, 39 % NaN) trains on 76–100 frames per joint, and
-#: the default mode's ±0.5 s leave-out calibration leaves out up to 61 of them around each held-out
-#: frame, so its ε is 4.7–51°: a 2-frame 23° LAnkleAngles excursion stays inside (region distance
-#: 13.6° < ε 14.3°) and its jumps are below the jump-back bound; 28 of 30 corrupted cells flagged
-#: (0.933; seeds 1 and 2: 1.000; the paper's mode 1.000, which is why pipelines/plugin_gait.toml
-#: keeps it).
-REACHED_RECALL = {"pig_sample09": 0.93}
+#: fails). None now: pig_sample09 (Plug-in-Gait, 60 Hz, 76–100 training frames per joint) reached
+#: 0.933 while ±0.5 s leave-out blocks held two thirds of its training half (ε 4.7–51°); blocks
+#: now span at most rigidmap.boundary.LEAVE_OUT_MAX_SHARE of their take: 1.000 on seeds 0–19.
+REACHED_RECALL: dict[str, float] = {}
 
 
 @pytest.fixture(scope="module", params=[p[0] for p in ev.REAL_PAIRS])
