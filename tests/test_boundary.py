@@ -471,3 +471,119 @@ def test_leave_out_block_is_capped_for_a_short_take():
     q2 = _take(2400, 120.0, seed=7)
     long = LocalBoundary(n_calibration=300).fit(q2, times=np.arange(2400) / 120.0)
     assert long.calibration_["leave_out_s_min"] == pytest.approx(0.5)
+
+
+# ------------------------------------------------------------------------- pooled = tree (pinned)
+
+
+def _reference_foot(lb: LocalBoundary, x, b, offset=None):
+    """The boundary foot of :meth:`LocalBoundary._plane_target` written out in numpy with a tree
+    query per call (the straightforward form the compiled and pooled paths must reproduce)."""
+    index, pts = lb._shell_index()
+    m = lb._patch_size()
+    n = b.shape[0]
+    idx, _ = index.query(b, k=m)
+    u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
+    c = u.mean(axis=1)
+    du = u - c[:, None, :]
+    lam, vecs = np.linalg.eigh(np.einsum("nmi,nmj->nij", du, du))
+    vx = quat.log_map(x, base=b) - c
+    coords = np.einsum("nij,ni->nj", vecs, vx)
+    thin = lam < 0.2 * lam[:, -1:]
+    foot = c + np.einsum("nij,nj->ni", vecs, np.where(thin, 0.0, coords))
+    out = np.einsum("nij,nj->ni", vecs, np.where(thin, coords, 0.0))
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    foot -= lb.epsilon_ * out / np.where(norm > 0.0, norm, 1.0)
+    s = np.flatnonzero(thin[:, 0] & ~thin[:, 1]) if m >= 6 else np.zeros(0, np.intp)
+    if s.size:
+        d, cs, vs, vxs = du[s], c[s], vecs[s], vx[s] + c[s]
+        off = -lb.epsilon_ if offset is None else float(offset)
+        n0, t2, t1 = vs[:, :, 0], vs[:, :, 1], vs[:, :, 2]
+        a = np.einsum("nmi,ni->nm", d, t1)
+        bb = np.einsum("nmi,ni->nm", d, t2)
+        h = np.einsum("nmi,ni->nm", d, n0)
+        design = np.stack([np.ones_like(a), a, bb, a * a, a * bb, bb * bb], axis=2)
+        gram = np.einsum("nmi,nmj->nij", design, design)
+        gram += 1e-12 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
+        be = np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
+        a0 = -np.einsum("ni,ni->n", cs, t1)
+        b0 = -np.einsum("ni,ni->n", cs, t2)
+        h0 = be[:, 0] + be[:, 1] * a0 + be[:, 2] * b0 + be[:, 3] * a0 * a0
+        h0 = h0 + be[:, 4] * a0 * b0 + be[:, 5] * b0 * b0
+        ga = be[:, 1] + 2.0 * be[:, 3] * a0 + be[:, 4] * b0
+        gb = be[:, 2] + be[:, 4] * a0 + 2.0 * be[:, 5] * b0
+        p0 = cs + a0[:, None] * t1 + b0[:, None] * t2 + h0[:, None] * n0
+        normal = n0 - ga[:, None] * t1 - gb[:, None] * t2
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        side = np.einsum("ni,ni->n", normal, vxs - p0)
+        normal *= np.where(side < 0.0, -1.0, 1.0)[:, None]
+        foot[s] = vxs - (np.abs(side) - off)[:, None] * normal
+    return quat.exp_map(foot, base=b)
+
+
+def _tree_path(lb: LocalBoundary, surface: bool = True) -> LocalBoundary:
+    """A copy of ``lb`` whose correction takes the straightforward path: every shell patch and
+    (nearly) every neighbour set from the KD-trees, every search margin recomputed."""
+    ref = LocalBoundary.from_arrays(lb.to_arrays())
+    if not surface:
+        ref.surface_epsilon_ = None
+    index = ref._check_fitted()
+    k = min(ref.k, len(index))
+    idx, ang = index.query(ref.exemplars_, k=k)
+    # Pools of exactly k: a query is certified only when its own k nearest are its exemplar's.
+    ref._pools = (np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(ang[:, -1]))
+    ref._plane_target = lambda x, b, offset=None, pool=None, rows=None: _reference_foot(
+        ref, x, b, offset
+    )
+    ref._margin_search = lambda x, t, s, d_x=None, d_target=None, f=LocalBoundary._margin_search: f(
+        ref, x, t, s
+    )
+    return ref
+
+
+def _assert_same_correction(a, b):
+    np.testing.assert_array_equal(a.quaternions, b.quaternions)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    np.testing.assert_array_equal(a.resolved, b.resolved)
+    np.testing.assert_array_equal(a.halvings, b.halvings)
+    np.testing.assert_array_equal(a.distance, b.distance)
+
+
+@pytest.mark.parametrize("surface", [True, False])
+def test_pooled_correction_equals_the_tree_path(cone90, surface):
+    # The speed-ups (pooled shell patches re-centred on a miss, wide int32 neighbour pools, the
+    # margin search reusing known distances) must not move a single bit of the correction: the
+    # regula falsi searches amplify even rounding-level changes of their targets to the search
+    # tolerance (~1e-6 rad) and change their step counts.
+    _, _, test, lb = cone90
+    fast = LocalBoundary.from_arrays(lb.to_arrays())
+    if not surface:
+        fast.surface_epsilon_ = None
+    x = np.concatenate([test.quaternions[~test.valid][:500], test.quaternions[test.valid][:100]])
+    got = fast.correct(x)
+    ref = _tree_path(lb, surface).correct(x)
+    assert (~got.valid).sum() > 400 and got.halvings.sum() > 0
+    _assert_same_correction(got, ref)
+    assert fast._pools[0].dtype == np.int32
+
+
+def test_shell_pool_patches_equal_the_tree_and_recentre(cone90):
+    _, _, test, lb = cone90
+    x = test.quaternions[~test.valid][:400]
+    b = lb._hull_target(x)
+    tree = lb._shell_patches(np.ascontiguousarray(b), None, None)
+    # Pools centred away from b: some rows are certified from the pool, the rest re-centred.
+    far = quat.slerp(b, x, 0.5)
+    pool = lb._shell_pool(far)
+    rows = np.arange(b.shape[0])
+    got = lb._shell_patches(np.ascontiguousarray(b), pool, rows)
+    np.testing.assert_array_equal(got, tree)
+    moved = np.any(pool[0] != far, axis=1)
+    assert 0 < moved.sum() < b.shape[0]
+    np.testing.assert_array_equal(pool[0][moved], b[moved])
+    # The pooled plane target is the straightforward one, bitwise.
+    for off in (None, 0.5 * lb.epsilon_):
+        np.testing.assert_array_equal(
+            lb._plane_target(x, b, off, pool=lb._shell_pool(far), rows=rows),
+            _reference_foot(lb, x, b, off),
+        )
