@@ -80,7 +80,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from rigidmap import quaternion as quat
-from rigidmap.correction import CorrectionResult, dichotomic
+from rigidmap.correction import ARC_TOLERANCE, CorrectionResult
 from rigidmap.metrics import NearestIndex
 
 __all__ = ["LocalBoundary", "min_norm_point"]
@@ -1494,7 +1494,7 @@ class LocalBoundary:
 
         With ``pool`` (see :meth:`_shell_pool`) the patch of row ``j`` is drawn from the pool's
         row ``rows[j]`` where the triangle inequality certifies it (the same patch as the tree's);
-        the other rows' pools are re-centred at their ``b`` in place. The fit and the foot are
+        the other rows' patches come from the tree. The fit and the foot are
         computed by the compiled :func:`_foot_kernel` (the numpy form is
         :meth:`_plane_target_numpy`, kept as the reference the tests compare with).
         """
@@ -1539,7 +1539,7 @@ class LocalBoundary:
         rows: NDArray[np.int64] | None,
     ) -> NDArray[np.int64]:
         """The :meth:`_patch_size` shell exemplars nearest each ``b`` (n, m), nearest first: from
-        ``pool`` rows ``rows`` where certified, else from the tree (re-centring those pools)."""
+        ``pool`` rows ``rows`` where certified, else from the tree."""
         index, pts = self._shell_index()
         m = self._patch_size()
         n = b.shape[0]
@@ -1552,11 +1552,9 @@ class LocalBoundary:
         _pool_knn(b, r, centre, members, reach, pts, m, patch, ok)
         miss = np.flatnonzero(~ok)
         if miss.size:
-            c2, mem2, reach2 = self._shell_pool(b[miss])
-            centre[r[miss]] = c2
-            members[r[miss]] = mem2
-            reach[r[miss]] = reach2
-            patch[miss] = mem2[:, :m]
+            # Not re-centred: on sparse real data most misses miss again next round, and a
+            # patch-sized query is half the cost of a pool-sized one.
+            patch[miss] = index.query(b[miss], k=m)[0].reshape(miss.size, m)
         return patch
 
     def _plane_target_numpy(
@@ -1612,15 +1610,25 @@ class LocalBoundary:
     ) -> tuple[Array, NDArray[np.int64]]:
         """Dichotomic search on the arcs ``x → target`` with the full test (the fallback of
         :meth:`_search`)."""
-        res = dichotomic(
-            x,
-            test=self._land,
-            respond=lambda _q: target,
-            distance=np.zeros(x.shape[0]),
-            halvings=halvings,
-            valid=np.zeros(x.shape[0], dtype=bool),
-        )
-        return quat.align_hemisphere(res.quaternions, x), res.halvings
+        # The loop of rigidmap.correction.dichotomic (every row invalid, the response = target),
+        # step for step, without its closing test of the result (not used here).
+        tol = self.land * self.epsilon_
+        rb = quat.align_hemisphere(target, x)
+        arc = quat.angle(x, rb)
+        n = x.shape[0]
+        lo = np.zeros(n)
+        hi = np.ones(n)
+        steps = np.zeros(n, dtype=np.int64)
+        for _ in range(halvings):
+            active = np.flatnonzero((hi - lo) * arc > ARC_TOLERANCE)
+            if active.size == 0:
+                break
+            mid = 0.5 * (lo[active] + hi[active])
+            ok = self._test(quat.slerp(x[active], rb[active], mid), tol)[0]
+            hi[active[ok]] = mid[ok]
+            lo[active[~ok]] = mid[~ok]
+            steps[active] += 1
+        return quat.align_hemisphere(quat.slerp(x, rb, hi), x), steps
 
     def _pool(self, centre: Array) -> tuple[Array, NDArray[np.int64], Array]:
         """Candidate neighbours for arc searches near ``centre`` (n, 4): ``(centre, indices (n, P),

@@ -10,7 +10,7 @@ from scipy.optimize import nnls
 
 from rigidmap import limits
 from rigidmap import quaternion as quat
-from rigidmap.boundary import LocalBoundary, min_norm_point
+from rigidmap.boundary import LocalBoundary, _pool_knn, min_norm_point
 
 AXIS = (0.0, 0.0, 1.0)
 
@@ -567,20 +567,22 @@ def test_pooled_correction_equals_the_tree_path(cone90, surface):
     assert fast._pools[0].dtype == np.int32
 
 
-def test_shell_pool_patches_equal_the_tree_and_recentre(cone90):
+def test_shell_pool_patches_equal_the_tree(cone90):
     _, _, test, lb = cone90
     x = test.quaternions[~test.valid][:400]
-    b = lb._hull_target(x)
-    tree = lb._shell_patches(np.ascontiguousarray(b), None, None)
-    # Pools centred away from b: some rows are certified from the pool, the rest re-centred.
+    b = np.ascontiguousarray(lb._hull_target(x))
+    tree = lb._shell_patches(b, None, None)
+    # Pools centred away from b: some rows are certified from the pool, the rest go to the tree.
     far = quat.slerp(b, x, 0.5)
     pool = lb._shell_pool(far)
     rows = np.arange(b.shape[0])
-    got = lb._shell_patches(np.ascontiguousarray(b), pool, rows)
-    np.testing.assert_array_equal(got, tree)
-    moved = np.any(pool[0] != far, axis=1)
-    assert 0 < moved.sum() < b.shape[0]
-    np.testing.assert_array_equal(pool[0][moved], b[moved])
+    m = lb._patch_size()
+    got, ok = np.empty((b.shape[0], m), dtype=np.int64), np.empty(b.shape[0], dtype=bool)
+    _, pts = lb._shell_index()
+    _pool_knn(b, rows, pool[0], pool[1], pool[2], pts, m, got, ok)
+    assert 0 < ok.sum() < b.shape[0]
+    np.testing.assert_array_equal(got[ok], tree[ok])
+    np.testing.assert_array_equal(lb._shell_patches(b, pool, rows), tree)
     # The pooled plane target is the straightforward one, bitwise.
     for off in (None, 0.5 * lb.epsilon_):
         np.testing.assert_array_equal(
