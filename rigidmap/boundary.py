@@ -469,7 +469,15 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
 def _foot_kernel(X, B, S, patch, eps, offset, flat_ratio, out):  # pragma: no cover - compiled
     """Foot of ``X[r]`` on the boundary surface fitted to ``S[patch[r]]`` in the tangent space at
     ``B[r]``, as a unit quaternion into ``out[r]`` (the compiled form of
-    :meth:`LocalBoundary._plane_target`; ``offset`` NaN means the default push of ``ε`` inward)."""
+    :meth:`LocalBoundary._plane_target`; ``offset`` NaN means the default push of ``ε`` inward).
+
+    Equal to the numpy form up to rounding (≤ 5e-15 rad on the cone, union and ellipse sets) but not
+    bitwise (LAPACK solve, SIMD ``arctan2`` and einsum summation orders differ), and the
+    correction's regula falsi searches carry on until their brackets close, with their last
+    iterates at the margin's rounding floor: fed these feet, 12–72 of 10,000 mixed rows per set
+    change their step count and outputs move by up to the search tolerance (6e-7 rad; 3.3e-5 rad
+    on one ellipse seed). So the correction keeps the numpy form; this kernel (about 15 % of the
+    cone's correction time) is kept for :meth:`LocalBoundary._plane_target_compiled`."""
     n, m = patch.shape
     U = np.empty((m, 3))
     C = np.empty((3, 3))
@@ -1504,9 +1512,8 @@ class LocalBoundary:
         return self._plane_target_numpy(x, bc, offset, self._shell_patches(bc, pool, rows))
 
     def _plane_target_compiled(self, x: Array, b: Array, offset: float | None = None) -> Array:
-        """:meth:`_plane_target` by the compiled :func:`_foot_kernel` (equal up to rounding; not
-        used by the correction, whose regula falsi searches amplify rounding differences of their
-        targets to the search tolerance — see the report in :func:`_foot_kernel`)."""
+        """:meth:`_plane_target` by the compiled :func:`_foot_kernel`, patches from the tree
+        (equal up to rounding, not bitwise; not used by the correction — see :func:`_foot_kernel`)."""
         n = b.shape[0]
         out = np.empty((n, 4))
         if n == 0:
