@@ -679,12 +679,13 @@ def _pool_eval(
 
 
 @nb.njit(**_JIT)
-def _pool_hull_rows(X, near, pools, R, E, k, dist, certified):  # pragma: no cover - compiled
+def _pool_hull_rows(X, near, pools, R, E, k, dist, certified, knn):  # pragma: no cover
     """Hull distance of each ``X[r]`` from the neighbour pool of its nearest exemplar ``near[r]``.
 
     ``pools[i]`` holds every exemplar nearer ``E[i]`` than ``R[i]``; a row is ``certified`` when
     its k nearest provably lie in that pool (triangle inequality, as in :func:`_pool_eval`), and
-    then its distance equals the KD-tree path's exactly.
+    then its distance equals the KD-tree path's exactly and its k nearest are written to
+    ``knn[r]`` (nearest first, as the tree orders them).
     """
     kk = min(k, pools.shape[1])
     best = np.empty(kk)
@@ -701,6 +702,7 @@ def _pool_hull_rows(X, near, pools, R, E, k, dist, certified):  # pragma: no cov
             certified[r] = False
             continue
         certified[r] = True
+        knn[r, :] = idx
         _tangent_rows(y, E, idx, P3)
         dist[r] = math.sqrt(_wolfe(P3, out3))
 
@@ -1232,11 +1234,15 @@ class LocalBoundary:
             raise ValueError("This LocalBoundary is not fitted yet; call fit(patterns) first.")
         return self._index
 
-    def _hull(self, x: Array) -> tuple[Array, Array]:
+    def _hull(self, x: Array, knn: NDArray[np.int64] | None = None) -> tuple[Array, Array]:
+        """Hull distance and minimum-norm vector of each row from its tree neighbours (written
+        to ``knn`` (n, k) when given)."""
         index = self._check_fitted()
         k = min(self.k, len(index))
         idx, _ = index.query(x, k=k)
         idx = np.ascontiguousarray(idx.reshape(x.shape[0], k))
+        if knn is not None:
+            knn[:] = idx
         vec = np.empty((x.shape[0], 3))
         d = _hull_distances(x, self.exemplars_, idx, vec)
         return d, vec
@@ -1309,25 +1315,32 @@ class LocalBoundary:
             pools, reach = self._neighbour_pools()
             d = np.empty(rest.size)
             ok = np.empty(rest.size, dtype=bool)
+            k = min(self.k, len(index))
+            # Each row's k nearest, kept for the surface test (the same set it would look up).
+            knn = np.empty((rest.size, k), dtype=np.int64)
             _pool_hull_rows(
                 np.ascontiguousarray(x[rest]),
                 np.ascontiguousarray(i[rest], dtype=np.int64),
                 pools,
                 reach,
                 self.exemplars_,
-                min(self.k, len(index)),
+                k,
                 d,
                 ok,
+                knn,
             )
             miss = np.flatnonzero(~ok)
             if miss.size:
-                d[miss], _ = self._hull(x[rest[miss]])
+                sub = np.empty((miss.size, k), dtype=np.int64)
+                d[miss], _ = self._hull(x[rest[miss]], sub)
+                knn[miss] = sub
             dist[rest] = d
             valid[rest] = d <= eps
             if self.surface_epsilon_ is not None:
-                near = rest[(d > INSIDE_TOL) & (d <= self.gate_)]
+                on_s = (d > INSIDE_TOL) & (d <= self.gate_)
+                near = rest[on_s]
                 if near.size:
-                    s = self._surface(x[near], i[near])
+                    s = self._surface(x[near], i[near], knn[on_s])
                     on = np.isfinite(s)
                     rows = near[on]
                     # Reported on the hull distance's scale: ≤ ε exactly when s ≤ ε_s.
@@ -1431,12 +1444,18 @@ class LocalBoundary:
         )
         return out
 
-    def _surface(self, x: Array, nearest: NDArray[np.intp] | None = None) -> Array:
+    def _surface(
+        self,
+        x: Array,
+        nearest: NDArray[np.intp] | None = None,
+        knn: NDArray[np.int64] | None = None,
+    ) -> Array:
         """:meth:`_surface_rows` with each query's nearest patch and exemplars.
 
         With ``nearest`` (each row's nearest exemplar) both neighbour sets are drawn from that
         exemplar's pools (:meth:`_neighbour_pools`, :meth:`_shell_pools`) where the triangle
         inequality certifies them, the rest from the KD-trees: the same sets, fewer tree queries.
+        ``knn`` (n, k): the rows' k nearest exemplars when already known (nearest first).
         """
         index, pts = self._shell_index()
         m = self._patch_size()
@@ -1453,9 +1472,13 @@ class LocalBoundary:
             pools, reach = self._shell_pools()
             _pool_knn(xc, i, self.exemplars_, pools, reach, pts, m, patch, ok)
             todo_p = np.flatnonzero(~ok)
-            pools, reach = self._neighbour_pools()
-            _pool_knn(xc, i, self.exemplars_, pools, reach, self.exemplars_, k, near, ok)
-            todo_k = np.flatnonzero(~ok)
+            if knn is None:
+                pools, reach = self._neighbour_pools()
+                _pool_knn(xc, i, self.exemplars_, pools, reach, self.exemplars_, k, near, ok)
+                todo_k = np.flatnonzero(~ok)
+            else:
+                near = np.ascontiguousarray(knn, dtype=np.int64)
+                todo_k = np.zeros(0, dtype=np.intp)
         if todo_p.size:
             patch[todo_p] = index.query(xc[todo_p], k=m)[0].reshape(todo_p.size, m)
         if todo_k.size:
