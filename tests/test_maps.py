@@ -432,7 +432,12 @@ def test_default_mode_passes_blocks_to_the_calibration(train: np.ndarray) -> Non
     rm.fit(train, groups=np.zeros(train.shape[0], int), times=times)
     cal = rm.boundary_.calibration_
     assert cal["leave_out"] == "±0.5 s within group"
-    assert cal["leave_out_block_max"] > 100  # ±0.5 s at 120 Hz
+    # ±0.5 s, or less when a block would span more than LEAVE_OUT_MAX_SHARE of the take.
+    from rigidmap.boundary import LEAVE_OUT_MAX_SHARE
+
+    half = min(0.5, 0.5 * LEAVE_OUT_MAX_SHARE * times[-1])
+    assert cal["leave_out_s_min"] == pytest.approx(half)
+    assert cal["leave_out_block_max"] == 2 * math.floor(half * 120 + 1e-9) + 1
 
 
 # ---------------------------------------------------------------- exact nearest (k-d tree)
