@@ -386,6 +386,9 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
     k = near.shape[1]
     P = np.empty((m, 3))
     Q = np.empty((k, 3))
+    A = np.empty(m)  # patch coordinates along the two wide directions and the normal
+    Bc = np.empty(m)
+    H = np.empty(m)
     G = np.empty((6, 6))
     rhs = np.empty(6)
     d = np.empty(6)
@@ -415,6 +418,7 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
                 a += u * vecs[i, 2]
                 b += u * vecs[i, 1]
                 h += u * vecs[i, 0]
+            A[j], Bc[j], H[j] = a, b, h
             d[0] = 1.0
             d[1] = a
             d[2] = b
@@ -433,12 +437,7 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
         beta = np.linalg.solve(G, rhs)
         ss = 0.0
         for j in range(m):
-            a = b = h = 0.0
-            for i in range(3):
-                u = P[j, i] - c[i]
-                a += u * vecs[i, 2]
-                b += u * vecs[i, 1]
-                h += u * vecs[i, 0]
+            a, b, h = A[j], Bc[j], H[j]
             f = beta[0] + beta[1] * a + beta[2] * b + beta[3] * a * a + beta[4] * a * b
             f += beta[5] * b * b
             ss += (h - f) * (h - f)
@@ -463,142 +462,6 @@ def _surface_kernel(X, S, patch, E, near, flat_ratio, side_factor, out):  # prag
         if abs(inward) < side_factor * thickness:
             continue
         out[r] = -height if inward > 0.0 else height
-
-
-@nb.njit(**_JIT)
-def _foot_kernel(X, B, S, patch, eps, offset, flat_ratio, out):  # pragma: no cover - compiled
-    """Foot of ``X[r]`` on the boundary surface fitted to ``S[patch[r]]`` in the tangent space at
-    ``B[r]``, as a unit quaternion into ``out[r]`` (the compiled form of
-    :meth:`LocalBoundary._plane_target`; ``offset`` NaN means the default push of ``ε`` inward).
-
-    Equal to the numpy form up to rounding (≤ 5e-15 rad on the cone, union and ellipse sets) but not
-    bitwise (LAPACK solve, SIMD ``arctan2`` and einsum summation orders differ), and the
-    correction's regula falsi searches carry on until their brackets close, with their last
-    iterates at the margin's rounding floor: fed these feet, 12–72 of 10,000 mixed rows per set
-    change their step count and outputs move by up to the search tolerance (6e-7 rad; 3.3e-5 rad
-    on one ellipse seed). So the correction keeps the numpy form; this kernel (about 15 % of the
-    cone's correction time) is kept for :meth:`LocalBoundary._plane_target_compiled`."""
-    n, m = patch.shape
-    U = np.empty((m, 3))
-    C = np.empty((3, 3))
-    G = np.empty((6, 6))
-    rhs = np.empty(6)
-    d = np.empty(6)
-    c = np.empty(3)
-    vx = np.empty(3)
-    coords = np.empty(3)
-    foot = np.empty(3)
-    xb = np.empty((1, 4))
-    xi = np.zeros(1, np.int64)
-    vq = np.empty((1, 3))
-    for r in range(n):
-        b = B[r]
-        _tangent_rows(b, S, patch[r], U)
-        for i in range(3):
-            s = 0.0
-            for j in range(m):
-                s += U[j, i]
-            c[i] = s / m
-        for p in range(3):
-            for q in range(3):
-                s = 0.0
-                for j in range(m):
-                    s += (U[j, p] - c[p]) * (U[j, q] - c[q])
-                C[p, q] = s
-        lam, vecs = np.linalg.eigh(C)
-        for i in range(4):
-            xb[0, i] = X[r, i]
-        _tangent_rows(b, xb, xi, vq)
-        for i in range(3):
-            vx[i] = vq[0, i] - c[i]
-        for j in range(3):
-            coords[j] = vecs[0, j] * vx[0] + vecs[1, j] * vx[1] + vecs[2, j] * vx[2]
-        lim = flat_ratio * lam[2]
-        thin0 = lam[0] < lim
-        thin1 = lam[1] < lim
-        thin2 = lam[2] < lim
-        nrm2 = 0.0
-        for i in range(3):
-            f = c[i]
-            o = 0.0
-            for j in range(3):
-                th = thin0 if j == 0 else (thin1 if j == 1 else thin2)
-                if th:
-                    o += vecs[i, j] * coords[j]
-                else:
-                    f += vecs[i, j] * coords[j]
-            foot[i] = f
-            d[i] = o
-            nrm2 += o * o
-        nrm = math.sqrt(nrm2)
-        if not nrm > 0.0:
-            nrm = 1.0
-        for i in range(3):
-            foot[i] -= eps * d[i] / nrm
-        if m >= 6 and thin0 and not thin1:
-            off = -eps if math.isnan(offset) else offset
-            G[:, :] = 0.0
-            rhs[:] = 0.0
-            for j in range(m):
-                a = 0.0
-                bb = 0.0
-                h = 0.0
-                for i in range(3):
-                    u = U[j, i] - c[i]
-                    a += u * vecs[i, 2]
-                    bb += u * vecs[i, 1]
-                    h += u * vecs[i, 0]
-                d[0] = 1.0
-                d[1] = a
-                d[2] = bb
-                d[3] = a * a
-                d[4] = a * bb
-                d[5] = bb * bb
-                for p in range(6):
-                    rhs[p] += d[p] * h
-                    for q in range(6):
-                        G[p, q] += d[p] * d[q]
-            tr = 0.0
-            for p in range(6):
-                tr += G[p, p]
-            for p in range(6):
-                G[p, p] += 1e-12 * tr
-            beta = np.linalg.solve(G, rhs)
-            a0 = 0.0
-            b0 = 0.0
-            for i in range(3):
-                a0 -= c[i] * vecs[i, 2]
-                b0 -= c[i] * vecs[i, 1]
-            h0 = beta[0] + beta[1] * a0 + beta[2] * b0 + beta[3] * a0 * a0 + beta[4] * a0 * b0
-            h0 += beta[5] * b0 * b0
-            ga = beta[1] + 2.0 * beta[3] * a0 + beta[4] * b0
-            gb = beta[2] + beta[4] * a0 + 2.0 * beta[5] * b0
-            nn = 0.0
-            for i in range(3):
-                d[i] = vecs[i, 0] - ga * vecs[i, 2] - gb * vecs[i, 1]
-                nn += d[i] * d[i]
-            nn = math.sqrt(nn)
-            side = 0.0
-            for i in range(3):
-                d[i] /= nn
-                p0 = c[i] + a0 * vecs[i, 2] + b0 * vecs[i, 1] + h0 * vecs[i, 0]
-                side += d[i] * (vx[i] + c[i] - p0)
-            sg = -1.0 if side < 0.0 else 1.0
-            for i in range(3):
-                foot[i] = (vx[i] + c[i]) - (abs(side) - off) * (d[i] * sg)
-        # exp_map(foot, base=b)
-        a = math.sqrt(foot[0] * foot[0] + foot[1] * foot[1] + foot[2] * foot[2])
-        half = 0.5 * a
-        k = math.sin(half) / a if a > 1e-12 else 0.5
-        qw = math.cos(half)
-        qx = foot[0] * k
-        qy = foot[1] * k
-        qz = foot[2] * k
-        pw, px, py, pz = b[0], b[1], b[2], b[3]
-        out[r, 0] = pw * qw - px * qx - py * qy - pz * qz
-        out[r, 1] = pw * qx + px * qw + py * qz - pz * qy
-        out[r, 2] = pw * qy - px * qz + py * qw + pz * qx
-        out[r, 3] = pw * qz + px * qy - py * qx + pz * qw
 
 
 @nb.njit(**_JIT)
@@ -1525,28 +1388,15 @@ class LocalBoundary:
 
         With ``pool`` (see :meth:`_shell_pool`) the patch of row ``j`` is drawn from the pool's
         row ``rows[j]`` where the triangle inequality certifies it (the same patch as the tree's);
-        the other rows' patches come from the tree. The fit and the foot are
-        computed by the compiled :func:`_foot_kernel` (the numpy form is
-        :meth:`_plane_target_numpy`, kept as the reference the tests compare with).
+        the other rows' patches come from the tree. The fit and the foot are computed by
+        :meth:`_plane_target_numpy`. (A compiled version of them was measured 15 % faster on the
+        cone, but it is not bitwise equal, and the searches amplify rounding up to their tolerance:
+        it changed the halvings of 12–72 rows per 10,000, so it is not used.)
         """
         if b.shape[0] == 0:
             return np.empty((0, 4))
         bc = np.ascontiguousarray(b)
         return self._plane_target_numpy(x, bc, offset, self._shell_patches(bc, pool, rows))
-
-    def _plane_target_compiled(self, x: Array, b: Array, offset: float | None = None) -> Array:
-        """:meth:`_plane_target` by the compiled :func:`_foot_kernel`, patches from the tree
-        (equal up to rounding, not bitwise; not used by the correction — see :func:`_foot_kernel`)."""
-        n = b.shape[0]
-        out = np.empty((n, 4))
-        if n == 0:
-            return out
-        bc = np.ascontiguousarray(b)
-        patch = self._shell_patches(bc, None, None)
-        _, pts = self._shell_index()
-        off = math.nan if offset is None else float(offset)
-        _foot_kernel(np.ascontiguousarray(x), bc, pts, patch, self.epsilon_, off, FLAT_RATIO, out)
-        return out
 
     def _shell_pool(self, b: Array) -> tuple[Array, NDArray[np.int32], Array]:
         """Shell exemplars around each ``b`` (n, 4) for :meth:`_plane_target`: ``(centres (n, 4),

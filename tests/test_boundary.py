@@ -589,14 +589,3 @@ def test_shell_pool_patches_equal_the_tree(cone90):
             lb._plane_target(x, b, off, pool=lb._shell_pool(far), rows=rows),
             _reference_foot(lb, x, b, off),
         )
-
-
-def test_compiled_foot_agrees_up_to_rounding(cone90):
-    # The compiled foot is not bitwise equal to the numpy one (so the correction does not use it),
-    # but it computes the same foot.
-    _, _, test, lb = cone90
-    x = test.quaternions[~test.valid][:300]
-    b = lb._hull_target(x)
-    for off in (None, 0.5 * lb.epsilon_):
-        ref = _reference_foot(lb, x, b, off)
-        assert quat.angle(lb._plane_target_compiled(x, b, off), ref).max() < 1e-12
