@@ -607,7 +607,6 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     )
     for mode in MODES:
         t1 = time.perf_counter()
-        seconds = math.nan
         if mode == "raw":
             out = quaternion.align_hemisphere(model.respond(x), x)
             scored = _score(x, truth, ideal, out, None, None, lim)
@@ -623,9 +622,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
                     seed=_map_seed(task.seed, task.repeat),
                 )
             scored = _score(x, truth, ideal, res.quaternions, res.valid, res.resolved, lim)
-        if math.isnan(seconds):
-            seconds = time.perf_counter() - t1
-        row = {**common, "mode": mode, **scored, "correct_s": seconds}
+        row = {**common, "mode": mode, **scored, "correct_s": time.perf_counter() - t1}
         rows.append({c: row[c] for c in COLUMNS})
     return rows
 
