@@ -393,12 +393,6 @@ def _describe(c: Any) -> str:
     return f"{', '.join(parts)}, {rot} and no POINT:ANGLES or *Angles points"
 
 
-def _file_frames(c: Any) -> int:
-    if _has_rotations(c):
-        return int(c["data"]["rotations"].shape[3])
-    return int(c["data"]["points"].shape[2])
-
-
 # ----------------------------------------------------------------------------- reading
 def read_c3d(
     path: str | os.PathLike[str],
