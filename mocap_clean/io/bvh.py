@@ -317,14 +317,7 @@ def _parse_header(data: bytes, path: Path) -> dict[str, Any]:
         if key == "MOTION":
             if s != "MOTION":
                 raise ParseError(f"expected 'MOTION', found {s[:40]!r}", file=path, line=number)
-            if pending is not None or stack:
-                open_node = pending or stack[-1]
-                raise ParseError(
-                    f"unbalanced braces: block of {open_node.name!r} (line {open_node.line}) "
-                    "is not closed before MOTION",
-                    file=path,
-                    line=number,
-                )
+            _check_closed(pending, stack, "before MOTION", path, number)
             if not joints:
                 raise ParseError("MOTION before any ROOT", file=path, line=number)
             state = "motion"
@@ -345,18 +338,25 @@ def _parse_header(data: bytes, path: Path) -> dict[str, Any]:
     if state == "roots" and not joints:
         raise ParseError("missing 'ROOT' after HIERARCHY", file=path, line=line)
     if state == "roots":
-        if stack or pending is not None:
-            open_node = pending or stack[-1]
-            raise ParseError(
-                f"unbalanced braces: block of {open_node.name!r} (line {open_node.line}) is not "
-                "closed at the end of the file",
-                file=path,
-                line=line,
-            )
+        _check_closed(pending, stack, "at the end of the file", path, line)
         raise ParseError("missing 'MOTION' section", file=path, line=line)
     if state == "motion":
         raise ParseError("missing 'Frames:' after MOTION", file=path, line=line)
     raise ParseError("missing 'Frame Time:' after 'Frames:'", file=path, line=line)
+
+
+def _check_closed(
+    pending: _Joint | None, stack: list[_Joint], where: str, path: Path, line: int
+) -> None:
+    """Every ROOT/JOINT/End Site block must be closed ``where`` ("before MOTION", ...)."""
+    if pending is None and not stack:
+        return
+    node = pending or stack[-1]
+    raise ParseError(
+        f"unbalanced braces: block of {node.name!r} (line {node.line}) is not closed {where}",
+        file=path,
+        line=line,
+    )
 
 
 def _check_complete(node: _Joint, path: Path, line: int) -> None:
