@@ -169,7 +169,7 @@ def test_truncations_everywhere_in_the_header(workdir: Path) -> None:
     """Every truncation point of a small file's header: a ParseError, never anything else."""
     src = sources([FIXTURES / "bvh" / "six_channels.bvh"])[0]
     for pos in range(0, src.header_len + 1):
-        check(src, src.data[:pos], [pos], workdir)
+        assert isinstance(check(src, src.data[:pos], [pos], workdir), ParseError), pos
 
 
 def test_mutant_with_untouched_rows(workdir: Path) -> None:
