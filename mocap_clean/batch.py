@@ -575,28 +575,36 @@ def _run_tasks(
                 task = pending.popleft()
                 running[executor.submit(_TASK, task)] = task
             done, _ = cf.wait(running, return_when=cf.FIRST_COMPLETED)
-            suspects: list[_Task] = []
-            for future in done:
-                task = running.pop(future)
-                outcome = _outcome(future, task, engine.crash_errors)
-                if outcome is None:
-                    suspects.append(task)
-                else:
-                    on_result(outcome)
+            suspects = _collect(done, running, engine.crash_errors, on_result)
             if suspects:
                 # The pool is broken: every other future in flight fails the same way.
-                for future in cf.wait(running).done:
-                    task = running.pop(future)
-                    outcome = _outcome(future, task, engine.crash_errors)
-                    if outcome is None:
-                        suspects.append(task)
-                    else:
-                        on_result(outcome)
+                suspects += _collect(cf.wait(running).done, running, engine.crash_errors, on_result)
                 _shutdown(executor, wait=False)
                 _isolate(engine, sorted(suspects, key=lambda t: t.index), on_result)
                 executor = engine.executor()
     finally:
         _shutdown(executor, wait=True)
+
+
+def _collect(
+    futures: Iterable[cf.Future[dict[str, Any]]],
+    running: dict[cf.Future[dict[str, Any]], _Task],
+    crash_errors: tuple[type[BaseException], ...],
+    on_result: Callable[[dict[str, Any]], None],
+) -> list[_Task]:
+    """Take finished ``futures`` out of ``running`` and pass on their results.
+
+    Returns the tasks whose pool broke under them (to be run again in isolation).
+    """
+    suspects: list[_Task] = []
+    for future in futures:
+        task = running.pop(future)
+        outcome = _outcome(future, task, crash_errors)
+        if outcome is None:
+            suspects.append(task)
+        else:
+            on_result(outcome)
+    return suspects
 
 
 def _shutdown(executor: cf.Executor, *, wait: bool) -> None:
