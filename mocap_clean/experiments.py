@@ -520,16 +520,6 @@ def _score(
     return row
 
 
-@lru_cache(maxsize=4)
-def _boundary_result(limit: str, n_train: int, n_test: int, repeat: int, seed: int) -> Any:
-    """The local-boundary correction of a test set and its wall time (fit + correct), cached."""
-    x, _, _ = _test_set(limit, n_test, seed)
-    patterns = _training(limit, n_train, repeat, seed)
-    t0 = time.perf_counter()
-    res = default_correction(None, patterns, x, mode="boundary", seed=_map_seed(seed, repeat))
-    return res, time.perf_counter() - t0
-
-
 def run_task(task: Task) -> list[dict[str, Any]]:
     """Train one map (or fit one cone) and score it in every correction mode.
 
