@@ -1284,8 +1284,8 @@ class LocalBoundary:
 
         ``patch`` (n, m) indexes shell exemplars, ``near`` (n, k) the query's nearest exemplars.
         In the tangent space at ``x`` the patch's thin principal direction is the normal, a
-        quadratic height field over the two wide directions is fitted by least squares
-        (:func:`_fit_quadric`), and the distance is the height of ``x`` above it over the gradient
+        quadratic height field over the two wide directions is fitted by least squares (the fit
+        of :func:`_fit_quadric`, compiled in :func:`_surface_kernel`), and the distance is the height of ``x`` above it over the gradient
         norm (first-order distance to the surface), positive on the side away from the interior
         (the mean of ``near``). NaN where the patch is not a surface with the interior on one side
         (:data:`FLAT_RATIO`, :data:`SIDE_FACTOR`): those rows keep the hull test.
@@ -1388,15 +1388,37 @@ class LocalBoundary:
 
         With ``pool`` (see :meth:`_shell_pool`) the patch of row ``j`` is drawn from the pool's
         row ``rows[j]`` where the triangle inequality certifies it (the same patch as the tree's);
-        the other rows' patches come from the tree. The fit and the foot are computed by
-        :meth:`_plane_target_numpy`. (A compiled version of them was measured 15 % faster on the
-        cone, but it is not bitwise equal, and the searches amplify rounding up to their tolerance:
-        it changed the halvings of 12–72 rows per 10,000, so it is not used.)
+        the other rows' patches come from the tree. (A compiled version of the fit and the foot
+        was measured 15 % faster on the cone, but it is not bitwise equal, and the searches amplify
+        rounding up to their tolerance: it changed the halvings of 12–72 rows per 10,000, so the
+        numpy form stays.)
         """
-        if b.shape[0] == 0:
+        n = b.shape[0]
+        if n == 0:
             return np.empty((0, 4))
-        bc = np.ascontiguousarray(b)
-        return self._plane_target_numpy(x, bc, offset, self._shell_patches(bc, pool, rows))
+        b = np.ascontiguousarray(b)
+        _, pts = self._shell_index()
+        m = self._patch_size()
+        idx = self._shell_patches(b, pool, rows)
+        u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
+        c = u.mean(axis=1)
+        du = u - c[:, None, :]
+        lam, vecs = np.linalg.eigh(np.einsum("nmi,nmj->nij", du, du))
+        vx = quat.log_map(x, base=b) - c
+        coords = np.einsum("nij,ni->nj", vecs, vx)  # components along the principal directions
+        thin = lam < FLAT_RATIO * lam[:, -1:]
+        foot = c + np.einsum("nij,nj->ni", vecs, np.where(thin, 0.0, coords))
+        # Push the foot inward (toward the shell's centroid side, away from the input) by ε.
+        out = np.einsum("nij,nj->ni", vecs, np.where(thin, coords, 0.0))
+        norm = np.linalg.norm(out, axis=1, keepdims=True)
+        foot -= self.epsilon_ * out / np.where(norm > 0.0, norm, 1.0)
+
+        surf = np.flatnonzero(thin[:, 0] & ~thin[:, 1]) if m >= 6 else np.zeros(0, np.intp)
+        if surf.size:
+            foot[surf] = self._quadric_foot(
+                du[surf], c[surf], vecs[surf], vx[surf] + c[surf], offset
+            )
+        return quat.exp_map(foot, base=b)
 
     def _shell_pool(self, b: Array) -> tuple[Array, NDArray[np.int32], Array]:
         """Shell exemplars around each ``b`` (n, 4) for :meth:`_plane_target`: ``(centres (n, 4),
@@ -1437,35 +1459,6 @@ class LocalBoundary:
             patch[miss] = index.query(b[miss], k=m)[0].reshape(miss.size, m)
         return patch
 
-    def _plane_target_numpy(
-        self, x: Array, b: Array, offset: float | None = None, idx: IntArray | None = None
-    ) -> Array:
-        """:meth:`_plane_target` in numpy, on the patches ``idx`` (n, m) (default: the tree's)."""
-        index, pts = self._shell_index()
-        m = self._patch_size()
-        n = b.shape[0]
-        if idx is None:
-            idx, _ = index.query(b, k=m)
-        u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
-        c = u.mean(axis=1)
-        du = u - c[:, None, :]
-        lam, vecs = np.linalg.eigh(np.einsum("nmi,nmj->nij", du, du))
-        vx = quat.log_map(x, base=b) - c
-        coords = np.einsum("nij,ni->nj", vecs, vx)  # components along the principal directions
-        thin = lam < FLAT_RATIO * lam[:, -1:]
-        foot = c + np.einsum("nij,nj->ni", vecs, np.where(thin, 0.0, coords))
-        # Push the foot inward (toward the shell's centroid side, away from the input) by ε.
-        out = np.einsum("nij,nj->ni", vecs, np.where(thin, coords, 0.0))
-        norm = np.linalg.norm(out, axis=1, keepdims=True)
-        foot -= self.epsilon_ * out / np.where(norm > 0.0, norm, 1.0)
-
-        surf = np.flatnonzero(thin[:, 0] & ~thin[:, 1]) if m >= 6 else np.zeros(0, np.intp)
-        if surf.size:
-            foot[surf] = self._quadric_foot(
-                du[surf], c[surf], vecs[surf], vx[surf] + c[surf], offset
-            )
-        return quat.exp_map(foot, base=b)
-
     def _quadric_foot(
         self, du: Array, c: Array, vecs: Array, vx: Array, offset: float | None = None
     ) -> Array:
@@ -1474,7 +1467,7 @@ class LocalBoundary:
         toward ``vx`` (default ``-ε``: ε inward)."""
         off = -self.epsilon_ if offset is None else float(offset)
         n0, t2, t1 = vecs[:, :, 0], vecs[:, :, 1], vecs[:, :, 2]
-        beta, _ = _fit_quadric(du, vecs)
+        beta = _fit_quadric(du, vecs)
         a0 = -np.einsum("ni,ni->n", c, t1)  # b (the origin) in the patch's coordinates
         b0 = -np.einsum("ni,ni->n", c, t2)
         h0, ga, gb = _quadric_at(beta, a0, b0)
@@ -1929,8 +1922,7 @@ class LocalBoundary:
 def _fit_quadric(du: Array, vecs: Array) -> Array:
     """Least-squares quadratic height ``h = β·(1, a, b, a², ab, b²)`` of the patch points ``du``
     (n, m, 3; centred) over their two wide principal directions ``vecs[:, :, 2]`` (a) and
-    ``vecs[:, :, 1]`` (b), height along ``vecs[:, :, 0]``. Returns β, shape (n, 6), and the rms
-    residual of the fit (the patch's thickness about the surface), shape (n,)."""
+    ``vecs[:, :, 1]`` (b), height along ``vecs[:, :, 0]``. Returns β, shape (n, 6)."""
     n0, t2, t1 = vecs[:, :, 0], vecs[:, :, 1], vecs[:, :, 2]
     a = np.einsum("nmi,ni->nm", du, t1)
     bb = np.einsum("nmi,ni->nm", du, t2)
@@ -1938,9 +1930,7 @@ def _fit_quadric(du: Array, vecs: Array) -> Array:
     design = np.stack([np.ones_like(a), a, bb, a * a, a * bb, bb * bb], axis=2)
     gram = np.einsum("nmi,nmj->nij", design, design)
     gram += 1e-12 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
-    beta = np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
-    resid = h - np.einsum("nmi,ni->nm", design, beta)
-    return beta, np.sqrt(np.mean(resid * resid, axis=1))
+    return np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
 
 
 def _quadric_at(beta: Array, a: Array, b: Array) -> tuple[Array, Array, Array]:

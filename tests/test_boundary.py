@@ -476,51 +476,6 @@ def test_leave_out_block_is_capped_for_a_short_take():
 # ------------------------------------------------------------------------- pooled = tree (pinned)
 
 
-def _reference_foot(lb: LocalBoundary, x, b, offset=None):
-    """The boundary foot of :meth:`LocalBoundary._plane_target` written out in numpy with a tree
-    query per call (the straightforward form the compiled and pooled paths must reproduce)."""
-    index, pts = lb._shell_index()
-    m = lb._patch_size()
-    n = b.shape[0]
-    idx, _ = index.query(b, k=m)
-    u = quat.log_map(pts[idx.reshape(n, m)], base=b[:, None, :])
-    c = u.mean(axis=1)
-    du = u - c[:, None, :]
-    lam, vecs = np.linalg.eigh(np.einsum("nmi,nmj->nij", du, du))
-    vx = quat.log_map(x, base=b) - c
-    coords = np.einsum("nij,ni->nj", vecs, vx)
-    thin = lam < 0.2 * lam[:, -1:]
-    foot = c + np.einsum("nij,nj->ni", vecs, np.where(thin, 0.0, coords))
-    out = np.einsum("nij,nj->ni", vecs, np.where(thin, coords, 0.0))
-    norm = np.linalg.norm(out, axis=1, keepdims=True)
-    foot -= lb.epsilon_ * out / np.where(norm > 0.0, norm, 1.0)
-    s = np.flatnonzero(thin[:, 0] & ~thin[:, 1]) if m >= 6 else np.zeros(0, np.intp)
-    if s.size:
-        d, cs, vs, vxs = du[s], c[s], vecs[s], vx[s] + c[s]
-        off = -lb.epsilon_ if offset is None else float(offset)
-        n0, t2, t1 = vs[:, :, 0], vs[:, :, 1], vs[:, :, 2]
-        a = np.einsum("nmi,ni->nm", d, t1)
-        bb = np.einsum("nmi,ni->nm", d, t2)
-        h = np.einsum("nmi,ni->nm", d, n0)
-        design = np.stack([np.ones_like(a), a, bb, a * a, a * bb, bb * bb], axis=2)
-        gram = np.einsum("nmi,nmj->nij", design, design)
-        gram += 1e-12 * np.trace(gram, axis1=1, axis2=2)[:, None, None] * np.eye(6)
-        be = np.linalg.solve(gram, np.einsum("nmi,nm->ni", design, h)[..., None])[..., 0]
-        a0 = -np.einsum("ni,ni->n", cs, t1)
-        b0 = -np.einsum("ni,ni->n", cs, t2)
-        h0 = be[:, 0] + be[:, 1] * a0 + be[:, 2] * b0 + be[:, 3] * a0 * a0
-        h0 = h0 + be[:, 4] * a0 * b0 + be[:, 5] * b0 * b0
-        ga = be[:, 1] + 2.0 * be[:, 3] * a0 + be[:, 4] * b0
-        gb = be[:, 2] + be[:, 4] * a0 + 2.0 * be[:, 5] * b0
-        p0 = cs + a0[:, None] * t1 + b0[:, None] * t2 + h0[:, None] * n0
-        normal = n0 - ga[:, None] * t1 - gb[:, None] * t2
-        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-        side = np.einsum("ni,ni->n", normal, vxs - p0)
-        normal *= np.where(side < 0.0, -1.0, 1.0)[:, None]
-        foot[s] = vxs - (np.abs(side) - off)[:, None] * normal
-    return quat.exp_map(foot, base=b)
-
-
 def _tree_path(lb: LocalBoundary, surface: bool = True) -> LocalBoundary:
     """A copy of ``lb`` whose correction takes the straightforward path: every shell patch and
     (nearly) every neighbour set from the KD-trees, every search margin recomputed."""
@@ -532,7 +487,8 @@ def _tree_path(lb: LocalBoundary, surface: bool = True) -> LocalBoundary:
     idx, ang = index.query(ref.exemplars_, k=k)
     # Pools of exactly k: a query is certified only when its own k nearest are its exemplar's.
     ref._pools = (np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(ang[:, -1]))
-    ref._plane_target = lambda x, b, offset=None, pool=None, rows=None: _reference_foot(
+    # Shell patches from the tree on every call, never from a pool.
+    ref._plane_target = lambda x, b, offset=None, pool=None, rows=None: LocalBoundary._plane_target(
         ref, x, b, offset
     )
     ref._margin_search = lambda x, t, s, d_x=None, d_target=None, f=LocalBoundary._margin_search: f(
@@ -587,5 +543,5 @@ def test_shell_pool_patches_equal_the_tree(cone90):
     for off in (None, 0.5 * lb.epsilon_):
         np.testing.assert_array_equal(
             lb._plane_target(x, b, off, pool=lb._shell_pool(far), rows=rows),
-            _reference_foot(lb, x, b, off),
+            lb._plane_target(x, b, off),  # patches from the tree
         )
