@@ -866,7 +866,7 @@ def _patch_rotations(motion: Motion, info: dict[str, Any], out: bytearray, targe
             new_g[aff, j] = new[aff]
     f_idx, j_idx = np.nonzero(affected)
     if f_idx.size:
-        r = Rotation.from_quat(Q.normalize(new_g[f_idx, j_idx]), scalar_first=True).as_matrix()
+        r = Q.as_rotation(new_g[f_idx, j_idx]).as_matrix()
         # r[n, row, col] → column-major words 0, 1, 2, 4, 5, 6, 8, 9, 10.
         words = np.swapaxes(r, 1, 2).reshape(-1, 9).astype("<f4")
         block[f_idx[:, None], segs[j_idx][:, None], _ROT3_ELEMENTS[None, :]] = words
