@@ -446,9 +446,6 @@ class _Table:
         self.used.add(key)
         return self.data.get(key, default)
 
-    def has(self, key: str) -> bool:
-        return key in self.data
-
     def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> Any:
         value = self._get(key, default)
         if value is ...:
