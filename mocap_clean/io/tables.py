@@ -279,8 +279,6 @@ class _TextGrid:
             tok = self._row(r)
             s = _format(v, precision)
             tok[col] = s.rjust(len(tok[col])) if self.pad else s
-            if r < len(self.line_index):
-                self.edits[r] = tok
 
     def append_row(self, cells: Mapping[int, str]) -> int:
         self.extra.append([cells.get(c, "") for c in range(len(self.columns))])
