@@ -219,9 +219,7 @@ def _model_is_up_to_date(model_dir: Path, hashes: Sequence[str], settings: Mappi
         return None
     manifest = models.manifest
     stored_hashes = sorted(str(e.get("sha256")) for e in manifest.get("inputs", []))
-    training = dict(manifest.get("training", {}))
-    if training.get("joints") is not None:
-        training["joints"] = sorted(training["joints"])
+    training = manifest.get("training", {})
     stored = _training_settings(
         training.get("joints"),
         training.get("exclude_root", True),
