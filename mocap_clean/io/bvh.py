@@ -995,7 +995,6 @@ def _write_fresh(motion: Motion, f: Any, precision: int | None) -> None:
     ):
         raise MocapError("parents must come before their children to write BVH", file=motion.path)
     n_ch = sum(len(c) for c in motion.channels)
-    rc = motion.rotation_columns
     if motion.values is not None and motion.values.shape == (nf, n_ch) and n_ch > 0:
         channels = list(motion.channels)
         values = motion.values
@@ -1011,7 +1010,6 @@ def _write_fresh(motion: Motion, f: Any, precision: int | None) -> None:
             )
         channels = []
         cols: list[NDArray[np.float64]] = []
-        rc = np.full((nj, 3), -1, dtype=np.int64)
         col = 0
         for j in range(nj):
             order = motion.rotation_orders[j] or "ZXY"
@@ -1022,7 +1020,6 @@ def _write_fresh(motion: Motion, f: Any, precision: int | None) -> None:
                 col += 3
             chans += [f"{a}rotation" for a in order]
             cols.append(Q.as_euler(motion.quaternions[:, j], order))
-            rc[j] = col + np.arange(3)
             col += 3
             channels.append(tuple(chans))
         values = np.concatenate(cols, axis=1) if cols else np.zeros((nf, 0))
