@@ -530,6 +530,10 @@ def test_error_unbalanced_braces(tmp_path: Path) -> None:
     del lines[14]  # the root's closing brace
     msg = bad(tmp_path, "".join(lines), "open.bvh")
     assert ":15:" in msg and "unbalanced" in msg and "'Hips'" in msg
+    assert "(line 2) is not closed before MOTION" in msg
+    # the file ends inside the root's block
+    msg = bad(tmp_path, "".join(lines[:14]), "eof.bvh")
+    assert ":14:" in msg and "block of 'Hips' (line 2) is not closed at the end of the file" in msg
 
 
 def test_error_joint_without_channels(tmp_path: Path) -> None:
