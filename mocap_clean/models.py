@@ -206,18 +206,9 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _map_parameters(rm: Any, given: Mapping[str, Any]) -> dict[str, Any]:
+def _map_parameters(rm: Any) -> dict[str, Any]:
     """The map's constructor parameters as recorded in the manifest."""
-    for attr in ("get_params", "params"):
-        fn = getattr(rm, attr, None)
-        if callable(fn):
-            with contextlib.suppress(Exception):
-                return _jsonable(dict(fn()))
-    for attr in ("params_", "parameters_", "parameters"):
-        val = getattr(rm, attr, None)
-        if isinstance(val, Mapping):
-            return _jsonable(dict(val))
-    return _jsonable(dict(given))
+    return _jsonable(rm.get_params())
 
 
 # ------------------------------------------------------------------------------------ training
@@ -595,7 +586,7 @@ class ModelSet:
                 "reference": jm.reference.tolist(),
                 "layout": str(info["params"].get("layout", layout)),
                 "method": method,
-                "parameters": _map_parameters(rm, info["params"]),
+                "parameters": _map_parameters(rm),
                 "threshold_rad": float(rm.threshold_),
                 "threshold_deg": summary["threshold_deg"],
                 "training_frames": info["training_frames"],
