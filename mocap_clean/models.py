@@ -126,14 +126,6 @@ class JointModel:
 
 
 # --------------------------------------------------------------------------------------- helpers
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _parent_names(names: Sequence[str], parents: Sequence[int]) -> dict[str, str | None]:
     return {n: (names[p] if p >= 0 else None) for n, p in zip(names, parents, strict=True)}
 
@@ -597,11 +589,13 @@ class ModelSet:
             if boundary is not None:  # default mode: leave-out block, quantile, ε, cover
                 joint_entries[name]["calibration"] = dict(boundary.calibration_)
 
+        from .batch import file_sha256
+
         inputs = []
         for m in motions:
             entry: dict[str, Any] = {"file": m.name, "frames": m.n_frames, "sha256": None}
             if m.path is not None and Path(m.path).is_file():
-                entry["sha256"] = _file_sha256(Path(m.path))
+                entry["sha256"] = file_sha256(m.path)
             inputs.append(entry)
 
         manifest = _jsonable(
