@@ -10,7 +10,7 @@ Builds (in a temporary folder) a ~100,000-frame BVH by repeating the MOTION bloc
   the ratio is also given against whichever is fastest in the run),
 * peak traced memory (tracemalloc) of ``read_bvh`` against the size of its parsed arrays
   (``values`` + ``quaternions`` + ``valid`` + ``changed``), and what the Motion keeps besides,
-* ``write_bvh``: unchanged (byte-identical) and after replacing 10 % of the rotation cells.
+* ``write_bvh``: unchanged (byte-identical) and after replacing 1 % and 10 % of the rotation cells.
 
 Medians of ``--repeat`` runs (default 3); bvhio runs ``--bvhio-repeat`` times (default 1: slow).
 Run: ``python benchmarks/bench_io.py [--repeat 3] [--bvhio-repeat 1] [--copies 36]``.
@@ -41,7 +41,6 @@ SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
 
 def build_long_file(folder: Path, copies: int) -> tuple[Path, bytes, int]:
     """Repeat the MOTION rows of the source ``copies`` times; return (path, number block, frames)."""
-    data = SOURCE.read_bytes()
     m = read_bvh(SOURCE)
     header = m.raw["header"]
     body = m.raw["body"]
@@ -53,7 +52,6 @@ def build_long_file(folder: Path, copies: int) -> tuple[Path, bytes, int]:
     block = body * copies
     path = folder / "long.bvh"
     path.write_bytes(header.encode() + block)
-    del data
     return path, block, frames
 
 
