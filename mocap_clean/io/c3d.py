@@ -365,17 +365,16 @@ def _has_rotations(c: Any) -> bool:
     return rot is not None and rot.ndim == 4 and rot.shape[2] > 0 and rot.shape[3] > 0
 
 
-def _angle_labels(c: Any) -> tuple[list[int], str]:
+def _angle_labels(c: Any) -> list[int]:
+    """Indices of the angle points: those POINT:ANGLES lists, else labels ending in 'Angles'."""
     labels = _labels(c, "POINT")
     listed = _labels(c, "POINT", "ANGLES")
     if listed:
         index = {lab: i for i, lab in enumerate(labels)}
         idx = [index[a] for a in listed if a in index]
         if idx:
-            return idx, "POINT:ANGLES"
-    return [
-        i for i, lab in enumerate(labels) if lab.endswith("Angles")
-    ], "labels ending in 'Angles'"
+            return idx
+    return [i for i, lab in enumerate(labels) if lab.endswith("Angles")]
 
 
 def _describe(c: Any) -> str:
@@ -437,7 +436,7 @@ def read_c3d(
         raise ConfigError(f"unknown C3D kind {kind!r}; expected one of {', '.join(_KINDS)}", file=p)
     c, info, sha = _open(p)
     has_rot = _has_rotations(c)
-    angle_idx, _ = _angle_labels(c)
+    angle_idx = _angle_labels(c)
     if kind == "auto":
         if has_rot:
             kind = "rotations"
