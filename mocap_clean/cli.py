@@ -396,7 +396,7 @@ def report(
             import matplotlib  # noqa: F401
         except ImportError:
             raise ConfigError("--plots needs matplotlib: pip install 'mocap-clean[plot]'") from None
-        written = plot_reports(out_dir, plots, models=model, overwrite=True)
+        written = plot_reports(out_dir, plots, models=model, overwrite=True, reports=tables)
     manifest = tables.get("manifest")
     frames = tables.get("frames")
     failed = int((manifest["status"] == "failed").sum()) if manifest is not None else 0
@@ -415,7 +415,7 @@ def report(
         )
     else:
         console = _stdout_console()
-        print_summary(out_dir, console)
+        print_summary(out_dir, console, reports=tables)
         if plots is not None:
             console.print(f"{len(written)} plots in {plots}")
     raise typer.Exit(EXIT_FAILED if (failed or unresolved) else EXIT_OK)

@@ -299,7 +299,13 @@ def _summary_of(reports: Mapping[str, pd.DataFrame]) -> pd.DataFrame | None:
     return None
 
 
-def print_summary(out_dir: str | os.PathLike[str], console: Any, *, top: int = 10) -> None:
+def print_summary(
+    out_dir: str | os.PathLike[str],
+    console: Any,
+    *,
+    top: int = 10,
+    reports: Mapping[str, pd.DataFrame] | None = None,
+) -> None:
     """Print the reports of ``out_dir`` as rich tables.
 
     Per file: frames, invalid, corrected, unresolved and gap cells (summed over joints); per joint, the
@@ -312,10 +318,13 @@ def print_summary(out_dir: str | os.PathLike[str], console: Any, *, top: int = 1
     console : rich.console.Console
     top : int
         Joints listed among the top offenders.
+    reports : mapping of str to DataFrame, optional
+        The tables of ``out_dir`` when the caller has already read them (:func:`read_reports`).
     """
     from rich.table import Table
 
-    reports = read_reports(out_dir)
+    if reports is None:
+        reports = read_reports(out_dir)
     summary = _summary_of(reports)
     if summary is not None and len(summary):
         per_file = summary.groupby("file", sort=False).agg(
@@ -457,6 +466,7 @@ def plot_reports(
     motions: Any = None,
     overwrite: bool = False,
     max_points: int = 5000,
+    reports: Mapping[str, pd.DataFrame] | None = None,
 ) -> list[Path]:
     """Write one PNG per joint that had corrections (needs the ``plot`` extra: matplotlib).
 
@@ -481,6 +491,8 @@ def plot_reports(
         Replace existing PNGs.
     max_points : int
         At most this many points per scatter layer (evenly strided).
+    reports : mapping of str to DataFrame, optional
+        The tables of ``out_dir`` when the caller has already read them (:func:`read_reports`).
 
     Returns
     -------
@@ -501,7 +513,8 @@ def plot_reports(
         ) from None
     from rigidmap import quaternion as Q
 
-    reports = read_reports(out_dir)
+    if reports is None:
+        reports = read_reports(out_dir)
     if "frames" not in reports:
         raise MocapError("no frames.parquet: nothing to plot", file=out_dir)
     frames = reports["frames"]

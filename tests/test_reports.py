@@ -232,6 +232,10 @@ def test_print_summary(tmp_path, frames):
     assert "2 ok, 1 failed, 0 skipped" in text
     # per-file row for a.bvh: frames 10, joints 2, invalid 3, corrected 2, unresolved 1, gaps 1
     assert re.search(r"a\.bvh\s*│\s*10\s*│\s*2\s*│\s*3\s*│\s*2\s*│\s*1\s*│\s*1\s*│", text), text
+    # tables the caller already read print the same
+    again = Console(record=True, width=200)
+    print_summary(tmp_path, again, reports=read_reports(tmp_path))
+    assert again.export_text() == text
 
 
 def test_print_summary_from_frames_only(tmp_path, frames):
@@ -286,6 +290,9 @@ def test_plot_reports_writes_pngs(tmp_path):
     # without a model: the time panel only
     pngs2 = plot_reports(out, tmp_path / "plots2")
     assert {p.name for p in pngs2} == names
+    # tables the caller already read plot the same
+    pngs3 = plot_reports(out, tmp_path / "plots3", reports=read_reports(out))
+    assert {p.name for p in pngs3} == names
     with pytest.raises(MocapError, match="overwrite"):
         plot_reports(out, tmp_path / "plots2")
 
