@@ -407,11 +407,10 @@ class QuaternionMap:
         self._build_tree()
         chord = self._chord_distance(patterns)
         if self.smooth <= 1:
-            # A grid radius just above every training distance; the distances are then taken as
-            # the grid computes them, bit-identical for every later query (and after `load`,
-            # which rebuilds the same grid from the saved radius).
+            # A grid radius just above every training distance. The grid computes its distances
+            # with the k-d tree's formula, so the chords above hold for its test too (and after
+            # `load`, which rebuilds the same grid from the saved radius).
             self._build_grid(float(chord.max()) * (1.0 + 1e-6) + 1e-12)
-            chord = self._chord_distance(patterns)
         self._chord_threshold = correction.global_threshold(chord, self.threshold_quantile)
         self.threshold_ = float(_chord_to_angle(np.array(self._chord_threshold)))
 
