@@ -583,14 +583,14 @@ def _order_for(order: str | Mapping[str, str] | None, joint: str, path: Path) ->
     return _check_order(order, joint, path)
 
 
-def _frame_time(times: NDArray[np.float64], frame_rate: float | None, default: float) -> float:
-    d = np.diff(times)
-    d = d[np.isfinite(d)]
-    if d.size:
-        return float(np.median(d))
-    if frame_rate is not None:
-        return 1.0 / float(frame_rate)
-    return default
+def _frame_time(times: NDArray[np.float64] | None, frame_rate: float | None) -> float:
+    """Seconds per frame: the median step of ``times``, else ``1 / frame_rate``, else NaN."""
+    if times is not None:
+        d = np.diff(times)
+        d = d[np.isfinite(d)]
+        if d.size:
+            return float(np.median(d))
+    return 1.0 / float(frame_rate) if frame_rate else float("nan")
 
 
 def _resolve_parents(
@@ -780,11 +780,7 @@ def _long_motion(grid, *, order, frame_rate, parents) -> Motion:
         t = grid.numeric(cols["time"])
         times = np.full(n_frames, np.nan)
         times[fi] = t
-    ft = (
-        _frame_time(times, frame_rate, float("nan"))
-        if times is not None
-        else (1.0 / float(frame_rate) if frame_rate else float("nan"))
-    )
+    ft = _frame_time(times, frame_rate)
     raw = {
         "layout": "long",
         "kind": kind,
@@ -904,11 +900,7 @@ def _wide_motion(grid, *, order, frame_rate, parents) -> Motion:
             ok = np.isfinite(ang).all(axis=1)
             quats[ok, j] = Q.from_euler(ang[ok], o)
             cell_cols.append(np.asarray(seq))
-    ft = (
-        _frame_time(grid.numeric(cols["time"]), frame_rate, float("nan"))
-        if "time" in cols
-        else (1.0 / float(frame_rate) if frame_rate else float("nan"))
-    )
+    ft = _frame_time(grid.numeric(cols["time"]) if "time" in cols else None, frame_rate)
     raw = {
         "layout": "wide",
         "kind": "euler" if all(k == "euler" for k in kinds) else "quaternion",
@@ -1078,7 +1070,7 @@ def read_mot(
         axes_list.append(axes)
         cell_cols.append(ccols)
     times = numbers[:, cols["time"]] if "time" in cols else None
-    ft = _frame_time(times, None, float("nan")) if times is not None else float("nan")
+    ft = _frame_time(times, None)
     raw = {
         "format": "mot",
         "layout": "mot",
