@@ -482,14 +482,13 @@ class QuaternionMap:
             for name in cls._ARRAYS:
                 setattr(obj, name, np.array(data[name.rstrip("_")], dtype=np.float64))
             obj.history_ = {key: np.array(data[f"history_{key}"]) for key in _HISTORY_KEYS}
-        obj.threshold_ = float(manifest["threshold"])
-        obj._chord_threshold = float(manifest["chord_threshold"])
-        obj.n_epochs_ = int(manifest["n_epochs"])
-        obj.converged_ = bool(manifest["converged"])
-        obj._build_tree()
-        if manifest.get("grid_radius") is not None:
-            obj._build_grid(float(manifest["grid_radius"]))
-        with np.load(path, allow_pickle=False) as data:
+            obj.threshold_ = float(manifest["threshold"])
+            obj._chord_threshold = float(manifest["chord_threshold"])
+            obj.n_epochs_ = int(manifest["n_epochs"])
+            obj.converged_ = bool(manifest["converged"])
+            obj._build_tree()
+            if manifest.get("grid_radius") is not None:
+                obj._build_grid(float(manifest["grid_radius"]))
             obj._load_extra(data, manifest)
         return obj
 
