@@ -51,6 +51,7 @@ Usage::
     python benchmarks/eval_accuracy.py --synthetic --quick    # one seed, 2,000 and 6,000 only
     python benchmarks/eval_accuracy.py --speed
     python benchmarks/eval_accuracy.py --sweep
+    python benchmarks/eval_accuracy.py --synthetic --default '{"surface": false}'  # hull test alone
     python benchmarks/eval_accuracy.py --real
     python benchmarks/eval_accuracy.py --real --real-seeds 3   # corruption seeds 0, 1, 2
     python benchmarks/eval_accuracy.py --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3
@@ -198,17 +199,19 @@ def _fmt(row: dict[str, Any]) -> str:
     )
 
 
-def run_sweep(n: int, seeds: int) -> None:
+def run_sweep(n: int, seeds: int, **default_kw: Any) -> None:
+    """``k`` × ``quantile`` of the default mode on cone90 (other LocalBoundary arguments:
+    ``default_kw``, e.g. ``surface=False`` for the hull test alone)."""
     limit = regions()["cone90"]
-    print(f"# sweep on cone90, n={n}, median of {seeds} seeds")
+    print(f"# sweep on cone90, n={n}, median of {seeds} seeds, {default_kw or 'defaults'}")
     print("k  quantile  eps°   acc %  untouched %  err_inv °")
-    for k in (16, 24, 32):
-        for q in (0.99, 0.995, 0.999):
+    for k in (24, 32, 40):
+        for q in (0.995, 0.997, 0.998, 0.999):
             res = []
             for s in range(seeds):
                 train = limit_sample(n, limit, "valid", seed=1000 + s)
                 test = limit_sample(N_TEST, limit, "mixed", seed=2000 + s)
-                lb = LocalBoundary(k=k, quantile=q).fit(train)
+                lb = LocalBoundary(**{**default_kw, "k": k, "quantile": q}).fit(train)
                 r = score(limit, lb, test)
                 r["eps"] = np.degrees(lb.epsilon_)
                 res.append(r)
@@ -622,6 +625,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="default,paper,baseline")
     ap.add_argument("--regions", default="cone90,ellipse,union")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    ap.add_argument(
+        "--default", type=json.loads, default={}, metavar="JSON",
+        help='--synthetic/--sweep: LocalBoundary arguments of the default mode, e.g. \'{"surface": false}\'',
+    )  # fmt: skip
     ap.add_argument("--real", action="store_true", help="real captures: paper/default/baseline")
     ap.add_argument(
         "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -645,7 +652,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.synthetic:
         print(f"# synthetic: {N_TEST} mixed test inputs (half valid), median of {seeds} seed(s)")
         print(HEADER)
-        rows = run_synthetic(sizes, seeds, args.methods.split(","), args.regions.split(","))
+        rows = run_synthetic(
+            sizes, seeds, args.methods.split(","), args.regions.split(","), **args.default
+        )
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
     if args.real:
@@ -680,7 +689,7 @@ def main(argv: list[str] | None = None) -> int:
                 json.dumps({"corrupted": real_rows, "clean_takes": clean_rows}, indent=1)
             )
     if args.sweep:
-        run_sweep(6000, seeds)
+        run_sweep(6000, seeds, **args.default)
     if args.speed:
         run_speed(6000, 3 if not args.quick else 1)
     return 0

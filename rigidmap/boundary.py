@@ -60,9 +60,9 @@ local shape of the valid data itself:
 
 Measured on the 90° free-twist cone (10,000 mixed inputs, median of 3 seeds,
 ``benchmarks/eval_accuracy.py --synthetic``), with 6,000 training patterns: 99.37 % classification,
-99.66 % of valid inputs untouched, 1.57° mean error on invalid inputs against the ideal projection
-(hull test alone, quantile 0.997: 98.85 %, 99.64 %, 2.06°; stage 1 alone: 7.6°; a plane instead of
-the quadratic surface: 3.2°).
+99.66 % of valid inputs untouched, 1.57° mean error on invalid inputs against the ideal projection;
+the hull test alone (``--default '{"surface": false}'``): 98.75 %, 99.74 %, 2.28°; without the
+stage-2 refinement (``--default '{"refine": 0}'``): 4.70°.
 
 Quaternions are ``(n, 4)``, scalar first, any sign (inputs are compared antipodal-aware); angles are
 radians unless a name ends in ``_deg``.
@@ -760,15 +760,15 @@ class LocalBoundary:
     k : int
         Exemplars per local hull (default 32). Fewer makes the hull follow the sampling noise;
         more smooths over concave parts of the region. Measured on the 90° cone with 6,000
-        patterns (median of 3 seeds, classification / valid inputs passing): k=24, q=0.995:
-        98.90 / 99.42 %; k=32, q=0.997: 98.85 / 99.64 %; k=40, q=0.995: 98.93 / 99.54 %; on the
-        union of two cones k=24 is 0.1 point better than 32.
+        patterns at quantile 0.998 (``benchmarks/eval_accuracy.py --sweep``, median of 3 seeds,
+        classification / valid untouched / mean error on invalid inputs): k=24: 98.96 / 99.72 % /
+        2.11°; k=32: 99.37 / 99.66 % / 1.57°; k=40: 99.31 / 99.72 % / 1.43°.
     quantile : float
         Quantile of the leave-out hull distances taken as ``ε`` (default 0.998): the share of
-        fresh valid inputs that should pass untouched. Measured on the 90° cone at 6,000 patterns
-        (median of 3 seeds, classification / valid untouched): 0.997: 99.42 / 99.50 %, 0.998:
-        99.38 / 99.66 %, 0.999: 99.03 / 99.84 % (hull test alone: 0.997 kept 99.64 %, 0.995
-        99.42 %).
+        fresh valid inputs that should pass untouched. Measured on the 90° cone at 6,000 patterns,
+        k=32 (``--sweep`` as for ``k``, classification / valid untouched): 0.995: 99.37 / 99.38 %,
+        0.997: 99.42 / 99.58 %, 0.998: 99.37 / 99.66 %, 0.999: 99.02 / 99.84 %; 0.998 keeps a
+        margin on the 99.5 % goal.
     leave_out_s : float
         Half-width of the leave-out block in seconds when frame ``times`` are given (default 0.5:
         at 120 Hz neighbouring frames are near-duplicates, so leaving out one frame would calibrate
