@@ -404,6 +404,15 @@ def _manifest_row(task: _Task, status: str, error: str | None, seconds: float) -
     }
 
 
+def _failed(task: _Task, error: str, seconds: float = 0.0) -> dict[str, Any]:
+    """The result of a file that failed: its manifest row and no frames."""
+    return {
+        "index": task.index,
+        "row": _manifest_row(task, STATUS_FAILED, error, seconds),
+        "frames": None,
+    }
+
+
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     return " ".join(text.split())
@@ -448,22 +457,13 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
         output.parent.mkdir(parents=True, exist_ok=True)
         write_motion(cleaned, output, overwrite=task.overwrite)
     except MocapError as exc:
-        row = _manifest_row(task, STATUS_FAILED, _file_error(exc, task), time.perf_counter() - t0)
-        return {"index": task.index, "row": row, "frames": None}
+        return _failed(task, _file_error(exc, task), time.perf_counter() - t0)
     except ValueError as exc:  # rigidmap and numpy report bad data as ValueError
-        row = _manifest_row(task, STATUS_FAILED, _one_line(exc), time.perf_counter() - t0)
-        return {"index": task.index, "row": row, "frames": None}
+        return _failed(task, _one_line(exc), time.perf_counter() - t0)
     except Exception as exc:  # a bug: the file fails, the traceback is shown by the parent
-        row = _manifest_row(
-            task,
-            STATUS_FAILED,
-            f"internal error: {type(exc).__name__}: {_one_line(exc)}",
-            time.perf_counter() - t0,
-        )
+        error = f"internal error: {type(exc).__name__}: {_one_line(exc)}"
         return {
-            "index": task.index,
-            "row": row,
-            "frames": None,
+            **_failed(task, error, time.perf_counter() - t0),
             "traceback": traceback.format_exc(),
         }
     row = _manifest_row(task, STATUS_CLEANED, None, time.perf_counter() - t0)
@@ -625,8 +625,7 @@ def _outcome(
     except Exception as exc:  # the task itself never raises: this is the infrastructure
         name = type(exc).__name__
         what = "worker died while cleaning this file" if "Killed" in name else "worker failed"
-        row = _manifest_row(task, STATUS_FAILED, f"{what} ({name}: {_one_line(exc)})", 0.0)
-        return {"index": task.index, "row": row, "frames": None}
+        return _failed(task, f"{what} ({name}: {_one_line(exc)})")
 
 
 def _isolate(
@@ -639,13 +638,11 @@ def _isolate(
         for task in suspects:
             outcome = _outcome(executor.submit(_TASK, task), task, engine.crash_errors)
             if outcome is None:
-                row = _manifest_row(
-                    task,
-                    STATUS_FAILED,
-                    "worker process died while cleaning this file (crashed or killed)",
-                    0.0,
+                on_result(
+                    _failed(
+                        task, "worker process died while cleaning this file (crashed or killed)"
+                    )
                 )
-                on_result({"index": task.index, "row": row, "frames": None})
                 _shutdown(executor, wait=False)
                 executor = engine.executor(1)
             else:
