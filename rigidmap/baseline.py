@@ -51,7 +51,7 @@ class NearestFrameBaseline:
 
     def fit(self, patterns: ArrayLike) -> NearestFrameBaseline:
         """Store the training frames, ``(n, 4)`` with ``n ≥ 1``; returns ``self``."""
-        p = _rows(patterns, "patterns")
+        p = quat.as_unit_rows(patterns, "patterns")
         if p.shape[0] == 0:
             raise ValueError("Expected at least 1 training frame, got 0.")
         self.frames_ = p
@@ -68,7 +68,7 @@ class NearestFrameBaseline:
     def test(self, x: ArrayLike) -> tuple[NDArray[np.bool_], Array]:
         """``(valid (n,), distance (n,))``: angle to the nearest training frame (radians) and
         whether it is within the threshold."""
-        _, d = self._nearest(_rows(x, "x"))
+        _, d = self._nearest(quat.as_unit_rows(x, "x"))
         return d <= self.threshold_, d
 
     def is_valid(self, x: ArrayLike) -> NDArray[np.bool_]:
@@ -95,7 +95,7 @@ class NearestFrameBaseline:
             Valid rows bitwise unchanged; ``halvings`` 0; every row resolved.
         """
         x_in = np.asarray(x, dtype=np.float64)
-        xq = _rows(x_in, "x")
+        xq = quat.as_unit_rows(x_in, "x")
         i, d = self._nearest(xq)
         valid = d <= self.threshold_
         out = x_in.copy()
@@ -115,10 +115,3 @@ class NearestFrameBaseline:
 
     def __repr__(self) -> str:
         return f"NearestFrameBaseline(threshold_deg={self.threshold_deg:g})"
-
-
-def _rows(x: ArrayLike, name: str) -> Array:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"Expected `{name}` to have shape (n, 4), got {arr.shape}.")
-    return quat.normalize(arr, name)

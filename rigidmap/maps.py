@@ -51,9 +51,7 @@ def check_quaternions(x: ArrayLike, name: str = "x") -> tuple[Array, Array]:
         Wrong shape, NaN/inf or zero-norm rows (the message counts them and names the first).
     """
     arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"Expected `{name}` to have shape (n, 4), got {arr.shape}.")
-    return arr, quat.normalize(arr, name)
+    return arr, quat.as_unit_rows(arr, name)
 
 
 def _chord_to_angle(d: Array) -> Array:

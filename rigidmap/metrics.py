@@ -56,7 +56,7 @@ class NearestIndex:
     """
 
     def __init__(self, points: ArrayLike) -> None:
-        pts = _as_rows(points, "points")
+        pts = quaternion.as_unit_rows(points, "points")
         if pts.shape[0] == 0:
             raise ValueError("Expected at least one point to search, got 0.")
         self.points: Array = pts
@@ -84,7 +84,7 @@ class NearestIndex:
         angles : ndarray, shape like ``indices``
             Rotation angles ``2·acos|q·p|`` in radians, in ``[0, π]``, ascending within a row.
         """
-        q = _as_rows(queries, "queries")
+        q = quaternion.as_unit_rows(queries, "queries")
         n_points = self.points.shape[0]
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_points:
             raise ValueError(
@@ -336,8 +336,8 @@ def topographic_error(
     float
         In ``[0, 1]``; NaN for no patterns.
     """
-    w = _as_rows(weights, "weights")
-    pos = _as_rows(positions, "positions")
+    w = quaternion.as_unit_rows(weights, "weights")
+    pos = quaternion.as_unit_rows(positions, "positions")
     if pos.shape != w.shape:
         raise ValueError(
             f"Expected `positions` to have the shape of `weights` {w.shape}, got {pos.shape}."
@@ -367,26 +367,17 @@ def node_coverage(patterns: ArrayLike, weights: ArrayLike) -> float:
         In ``[0, 1]`` (0 for no patterns).
     """
     idx, _ = nearest(patterns, weights)
-    return np.unique(idx).size / _as_rows(weights, "weights").shape[0]
+    return np.unique(idx).size / quaternion.as_unit_rows(weights, "weights").shape[0]
 
 
 # --------------------------------------------------------------------------- validation helpers
 
 
-def _as_rows(q: ArrayLike, name: str) -> Array:
-    arr = np.asarray(q, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"Expected `{name}` to have shape (n, 4), got {arr.shape}.")
-    if arr.shape[0] == 0:
-        return arr
-    return quaternion.normalize(arr, name)
-
-
 def _pair(
     a: ArrayLike, b: ArrayLike, names: tuple[str, str] = ("output", "ideal")
 ) -> tuple[Array, Array]:
-    x = _as_rows(a, names[0])
-    y = _as_rows(b, names[1])
+    x = quaternion.as_unit_rows(a, names[0])
+    y = quaternion.as_unit_rows(b, names[1])
     if x.shape != y.shape:
         raise ValueError(
             f"Expected `{names[1]}` to have the shape of `{names[0]}` {x.shape}, got {y.shape}."

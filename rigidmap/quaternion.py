@@ -20,6 +20,7 @@ __all__ = [
     "as_euler",
     "as_quat",
     "as_rotation",
+    "as_unit_rows",
     "chord",
     "conjugate",
     "dot",
@@ -97,6 +98,33 @@ def normalize(q: ArrayLike, name: str = "q") -> Array:
     if zero.any():
         raise ValueError(_bad_rows_message(zero, "zero norm", name))
     return arr / norm[..., None]
+
+
+def as_unit_rows(q: ArrayLike, name: str = "q") -> Array:
+    """Validate a stack of quaternions, shape ``(n, 4)``, and return its rows normalised.
+
+    Parameters
+    ----------
+    q : array_like, shape (n, 4)
+        Quaternions, scalar first, any sign; ``n`` may be 0.
+    name : str
+        Name used in the error messages.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        Unit quaternions, float64 (a new array).
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is not 2-D with 4 columns, or (from :func:`normalize`) has a non-finite or
+        zero-norm row.
+    """
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"Expected `{name}` to have shape (n, 4), got {arr.shape}.")
+    return normalize(arr, name)
 
 
 def identity(shape: int | tuple[int, ...] = ()) -> Array:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -183,6 +184,21 @@ def test_normalize_errors_name_count_and_first_index():
     q[2, 1, 0] = np.nan
     with pytest.raises(ValueError, match=r"1 of 20 .*NaN.*index \(2, 1\)"):
         Q.normalize(q)
+
+
+def test_as_unit_rows_checks_and_normalises():
+    q = 3.0 * Q.random(6, seed=1)
+    out = Q.as_unit_rows(q.tolist(), "x")
+    np.testing.assert_allclose(out, q / 3.0, rtol=0, atol=1e-15)
+    assert Q.as_unit_rows(np.zeros((0, 4))).shape == (0, 4)
+    for bad in (np.ones(4), np.ones((2, 4, 1)), np.ones((5, 3))):
+        with pytest.raises(
+            ValueError, match=r"`x` to have shape \(n, 4\), got " + re.escape(str(bad.shape))
+        ):
+            Q.as_unit_rows(bad, "x")
+    q[2, 0] = np.inf
+    with pytest.raises(ValueError, match=r"`x` has 1 of 6 .*infinite.*index \(2\)"):
+        Q.as_unit_rows(q, "x")
 
 
 def test_shape_errors():
