@@ -276,10 +276,12 @@ def test_report_exit_codes_json_and_plots(tmp_path: Path, model: Path, takes: Pa
     pytest.importorskip("matplotlib")
     plots = tmp_path / "plots"
     res = invoke("report", out, "--plots", plots, "--model", model, "--json")
-    assert res.exit_code in (0, 1), res.output
-    assert all(
-        Path(p).suffix == ".png" and Path(p).is_file() for p in json.loads(res.stdout)["plots"]
-    )
+    assert res.exit_code == result.exit_code, res.output
+    pngs = [Path(p) for p in json.loads(res.stdout)["plots"]]
+    assert all(p.suffix == ".png" and p.is_file() for p in pngs)
+    # one figure per joint that had corrected or unresolved cells
+    hit = frames.loc[frames["corrected"] | frames["unresolved"], "joint"]
+    assert sorted(p.stem for p in pngs) == sorted(set(hit))
 
 
 def test_report_failed_files_exit_1_and_errors(tmp_path: Path, model: Path, takes: Path) -> None:
