@@ -66,13 +66,10 @@ def write_motion(
 ) -> Path:
     """Write ``motion`` to ``path`` in the format it was read from; returns the path written.
 
-    The write is atomic (temporary file + rename) and never replaces the motion's own input file.
+    The write is atomic (temporary file + rename) and never replaces the motion's own input file
+    (every format writer checks it).
     """
-    from .atomic import check_not_input
-
     target = Path(path)
-    if motion.path is not None:
-        check_not_input(target, [motion.path])
     if motion.format not in WRITERS:
         raise MocapError(f"no writer for motions of format {motion.format!r}", file=target)
     return _load(*WRITERS[motion.format])(motion, target, overwrite=overwrite, **options)

@@ -14,11 +14,14 @@ __all__ = ["atomic_path", "check_not_input"]
 
 
 def check_not_input(
-    output: str | os.PathLike[str], inputs: Iterable[str | os.PathLike[str]]
+    output: str | os.PathLike[str], inputs: Iterable[str | os.PathLike[str] | None]
 ) -> None:
-    """Raise :class:`MocapError` when ``output`` is one of ``inputs`` after resolving links."""
+    """Raise :class:`MocapError` when ``output`` is one of ``inputs`` after resolving links
+    (``None`` entries — a motion not read from a file — are skipped)."""
     out = Path(output).resolve()
     for inp in inputs:
+        if inp is None:
+            continue
         p = Path(inp)
         same = p.resolve() == out
         if not same and out.exists() and p.exists():

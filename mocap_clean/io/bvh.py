@@ -1066,8 +1066,7 @@ def write_bvh(
         The output exists (without ``overwrite``), is the input, or the motion cannot be written.
     """
     target = Path(path)
-    if motion.path is not None:
-        check_not_input(target, [motion.path])
+    check_not_input(target, [motion.path])
     if precision is not None and (int(precision) != precision or precision < 0):
         raise MocapError(f"precision must be a whole number ≥ 0, got {precision!r}", file=target)
     raw = motion.raw or {}

@@ -74,7 +74,7 @@ from rigidmap import quaternion as Q
 
 from ..errors import ConfigError, MocapError, ParseError
 from ..motion import Motion
-from .atomic import atomic_path
+from .atomic import atomic_path, check_not_input
 from .trees import SegmentTree, load_tree, theia_tree
 
 __all__ = [
@@ -745,9 +745,10 @@ def write_c3d(motion: Motion, path: str | os.PathLike[str], *, overwrite: bool =
         parent segment, a changed angle is not finite or beyond the int16 range of an integer file,
         the storage format is not supported, or a changed file has more than 65,535 frames (the
         header's 16-bit frame count cannot address them; an unchanged one is copied whole);
-        ``output exists`` without ``overwrite``.
+        ``output exists`` without ``overwrite``; the output is the input file.
     """
     target = Path(path)
+    check_not_input(target, [motion.path])
     if motion.path is None or motion.raw.get("kind") not in ("rotations", "angles"):
         raise MocapError(
             "this motion was not read from a C3D file; cannot write it as C3D", file=target

@@ -91,7 +91,7 @@ from rigidmap import quaternion as Q
 
 from ..errors import ConfigError, ParseError
 from ..motion import Motion
-from .atomic import atomic_path
+from .atomic import atomic_path, check_not_input
 
 __all__ = [
     "EULER_COLUMNS",
@@ -1147,9 +1147,11 @@ def write_mot(
 
     Coordinates of changed (frame, joint) cells are recomputed from ``motion.quaternions``
     (see the module docstring for 1-coordinate joints). ``precision`` sets the decimals of new
-    cells (default: shortest float64 round trip). Returns the path written.
+    cells (default: shortest float64 round trip). Returns the path written. Never writes over the
+    motion's own input file.
     """
     target = Path(path)
+    check_not_input(target, [motion.path])
     raw = motion.raw
     if raw.get("layout") != "mot" or "grid" not in raw or "frame_index" in raw:
         raise ConfigError(
@@ -1253,8 +1255,11 @@ def write_table(
     rotations : {"quaternion", "euler"} or None
         Fresh writes: quaternions, or Euler angles in each joint's ``rotation_orders`` (degrees).
         None: Euler for motions read from Euler tables, else quaternions.
+
+    Never writes over the motion's own input file.
     """
     target = Path(path)
+    check_not_input(target, [motion.path])
     suffix = target.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise ConfigError(
