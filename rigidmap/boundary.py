@@ -133,8 +133,9 @@ SURFACE_MIN = 20
 #: ... and the least share of the calibration patterns outside their leave-out hull that must take
 #: the surface path: a boundary sampled densely enough to be a surface. Measured shares: 90° cone
 #: 0.94–1.0 (2,000–20,000 patterns), union of two cones 0.31 / 0.71 (6,000 / 20,000), ellipse
-#: 0.19 / 0.43; real takes (block leave-out on sparse trajectories) 0.02–0.14 on most joints,
-#: where the surface test changed no flag in the real evaluation and only cost time.
+#: 0.19 / 0.43; real takes (block leave-out on sparse trajectories) below it on most joints (each
+#: model's calibration records ``surface_share`` and ``inside_share``), where a patch of a sparse
+#: trajectory is no surface and the hull test decides.
 SURFACE_MIN_SHARE = 0.15
 #: The surface-test quantile is the share of the surface-path calibration patterns the hull test
 #: passes (so the surface test moves the boundary, not the untouched share); clipped below at this.
