@@ -156,7 +156,7 @@ def _windows(per: np.ndarray, h: int) -> np.ndarray:
 
 
 def excursions(
-    x: np.ndarray, rows: np.ndarray, frame_time: float
+    x: np.ndarray, rows: np.ndarray, frame_time: float, *, continuous: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Split one joint's track at its discontinuities and find the excursions (see TEMPORAL_RULE).
 
@@ -168,6 +168,8 @@ def excursions(
         Their frame indices (increasing; a difference > 1 is a gap).
     frame_time : float
         Seconds per frame.
+    continuous : ndarray, shape (n, 4), optional
+        ``make_continuous(x)`` when the caller already has it.
 
     Returns
     -------
@@ -185,7 +187,7 @@ def excursions(
     none = np.zeros(0, dtype=bool)
     if n < 2:
         return group, none, none, none
-    xc = Q.make_continuous(x)
+    xc = Q.make_continuous(x) if continuous is None else continuous
     step = np.degrees(Q.angle(xc[:-1], xc[1:]))
     frames = np.diff(rows)
     per = step / frames
@@ -267,20 +269,27 @@ def excursions(
     return group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs))
 
 
-def _has_strong_step(x: np.ndarray) -> bool:
-    """Whether some step of the track exceeds STRONG_MIN_DEG (else nothing can jump back)."""
-    xc = Q.make_continuous(x)
+def _has_strong_step(xc: np.ndarray) -> bool:
+    """Whether some step of the sign-continuous track ``xc`` exceeds STRONG_MIN_DEG (else nothing
+    can jump back)."""
     return bool(np.any(Q.angle(xc[:-1], xc[1:]) > math.radians(STRONG_MIN_DEG)))
 
 
 def _excursion_offsets(
-    x: np.ndarray, group: np.ndarray, pick: np.ndarray, left: np.ndarray, right: np.ndarray
+    x: np.ndarray,
+    xc: np.ndarray,
+    group: np.ndarray,
+    pick: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Track rotations of the frames of the excursions ``pick`` with the jumps removed.
 
     Each anchored side's offset (local frame, ``x_first⁻¹·x_before``, ``x_last⁻¹·x_after``) maps the
     excursion's end frame onto its neighbour across the jump; offsets are slerp-blended across the
     run (one side only: constant), so the corrected run joins both neighbours without a step.
+
+    ``xc`` is ``make_continuous(x)``.
 
     Returns
     -------
@@ -289,7 +298,6 @@ def _excursion_offsets(
     y : ndarray, shape (m, 4)
         Their rotations with the offsets applied, in the hemisphere of ``x[idx]``.
     """
-    xc = Q.make_continuous(x)
     n = x.shape[0]
     idx = np.flatnonzero(np.isin(group, pick))
     g = group[idx]
@@ -449,9 +457,10 @@ def clean(
         out_q = np.asarray(res.quaternions, dtype=np.float64)
         corr_deg = np.asarray(res.correction_deg, dtype=np.float64)
         is_novel = np.zeros(rows.size, dtype=bool)
-        if use_t and (not good.all() or _has_strong_step(x)):  # else no excursion can be picked
+        xc = Q.make_continuous(x) if use_t else x
+        if use_t and (not good.all() or _has_strong_step(xc)):  # else no excursion can be picked
             good, resolved, is_novel, out_q, corr_deg, halv = _temporal(
-                x, rows, float(motion.frame_time), jm.map, halvings, good, resolved, out_q,
+                x, xc, rows, float(motion.frame_time), jm.map, halvings, good, resolved, out_q,
                 corr_deg, halv, correct_novel,
             )  # fmt: skip
         fix = ~good & resolved & ~(is_novel & (not correct_novel))
@@ -523,6 +532,7 @@ def clean(
 
 def _temporal(
     x: np.ndarray,
+    xc: np.ndarray,
     rows: np.ndarray,
     frame_time: float,
     rm: object,
@@ -534,8 +544,9 @@ def _temporal(
     halv: np.ndarray,
     correct_novel: bool,
 ) -> tuple[np.ndarray, ...]:
-    """Apply the temporal rule of :func:`clean` to one joint (``x`` aligned, in frame order)."""
-    group, left, right, back = excursions(x, rows, frame_time)
+    """Apply the temporal rule of :func:`clean` to one joint (``x`` aligned, in frame order;
+    ``xc = make_continuous(x)``)."""
+    group, left, right, back = excursions(x, rows, frame_time, continuous=xc)
     inside = group >= 0
     n_fail = np.bincount(group[inside & ~good], minlength=left.size)
     size = np.bincount(group[inside], minlength=left.size)
@@ -549,7 +560,7 @@ def _temporal(
     halv = np.asarray(halv).copy()
     resolved = resolved.copy()
     if pick.size:
-        idx, y = _excursion_offsets(x, group, pick, left, right)
+        idx, y = _excursion_offsets(x, xc, group, pick, left, right)
         res = rm.correct(y, halvings=halvings)
         fixed = np.asarray(res.quaternions, dtype=np.float64)
         out_q[idx] = Q.align_hemisphere(fixed, x[idx])
