@@ -173,25 +173,6 @@ def _slerp_step(
     return cw * w0 + kx * x0, cw * w1 + kx * x1, cw * w2 + kx * x2, cw * w3 + kx * x3
 
 
-@nb.njit(inline="always", **_JIT)
-def _kept_step(
-    w0: float,
-    w1: float,
-    w2: float,
-    w3: float,
-    x0: float,
-    x1: float,
-    x2: float,
-    x3: float,
-    a: float,
-    keep: bool,
-) -> tuple[float, float, float, float]:
-    """``slerp(w, x, a)`` if ``keep``, else ``w``: a select, not a branch, so that the callers'
-    node loops stay vectorised."""
-    n0, n1, n2, n3 = _slerp_step(w0, w1, w2, w3, x0, x1, x2, x3, a)
-    return (n0 if keep else w0), (n1 if keep else w1), (n2 if keep else w2), (n3 if keep else w3)
-
-
 @nb.njit(**_JIT)
 def slerp_rows(w: np.ndarray, x: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Row-wise kernel slerp ``(n, 4), (n, 4), (n,) -> (n, 4)`` (exposed to test the kernel maths)."""
@@ -266,9 +247,15 @@ def _update_run(
         d2 = d2 if d2 > 0.0 else 0.0
         keep = d2 <= d2max
         a = lam * _exp_neg(-d2 * inv_den)
-        w0a[i], w1a[i], w2a[i], w3a[i] = _kept_step(
-            w0a[i], w1a[i], w2a[i], w3a[i], x0, x1, x2, x3, a, keep
-        )
+        w0 = w0a[i]
+        w1 = w1a[i]
+        w2 = w2a[i]
+        w3 = w3a[i]
+        n0, n1, n2, n3 = _slerp_step(w0, w1, w2, w3, x0, x1, x2, x3, a)
+        w0a[i] = n0 if keep else w0
+        w1a[i] = n1 if keep else w1
+        w2a[i] = n2 if keep else w2
+        w3a[i] = n3 if keep else w3
         cnt += 1 if keep else 0
     return cnt
 
@@ -399,9 +386,15 @@ def som_epoch(
             d2 = e0 * e0 + e1 * e1
             keep = d2 <= d2max
             a = lam * _exp_neg(-d2 * inv_den)
-            w0a[i], w1a[i], w2a[i], w3a[i] = _kept_step(
-                w0a[i], w1a[i], w2a[i], w3a[i], x0, x1, x2, x3, a, keep
-            )
+            w0 = w0a[i]
+            w1 = w1a[i]
+            w2 = w2a[i]
+            w3 = w3a[i]
+            n0, n1, n2, n3 = _slerp_step(w0, w1, w2, w3, x0, x1, x2, x3, a)
+            w0a[i] = n0 if keep else w0
+            w1a[i] = n1 if keep else w1
+            w2a[i] = n2 if keep else w2
+            w3a[i] = n3 if keep else w3
     return out
 
 
