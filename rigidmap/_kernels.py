@@ -386,6 +386,8 @@ def som_epoch(
             d2 = e0 * e0 + e1 * e1
             keep = d2 <= d2max
             a = lam * _exp_neg(-d2 * inv_den)
+            # The masked update of _update_run, written out again on purpose: an inline helper
+            # shared by both gave the same bits but a 2-3 % slower loop here (measured).
             w0 = w0a[i]
             w1 = w1a[i]
             w2 = w2a[i]
