@@ -724,13 +724,6 @@ def min_norm_point(points: ArrayLike) -> tuple[Array, Array]:
 # --------------------------------------------------------------------------------------------
 
 
-def _check_rows(x: ArrayLike, name: str) -> Array:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ValueError(f"Expected `{name}` to have shape (n, 4), got {arr.shape}.")
-    return quat.normalize(arr, name)
-
-
 def _leave_out_blocks(
     n: int, groups: ArrayLike | None, times: ArrayLike | None, half_width: float
 ) -> tuple[IntArray, Array]:
@@ -894,7 +887,7 @@ class LocalBoundary:
         LocalBoundary
             ``self``.
         """
-        p = _check_rows(patterns, "patterns")
+        p = quat.as_unit_rows(patterns, "patterns")
         n = p.shape[0]
         if n < 2:
             raise ValueError(f"Expected at least 2 training patterns, got {n}.")
@@ -1231,15 +1224,15 @@ class LocalBoundary:
             ``ε + s − ε_s`` (clipped at 0) for rows decided by the surface test, ``s`` their signed
             distance past the fitted boundary surface. ``valid`` is ``distance ≤ ε`` throughout.
         """
-        return self._test(_check_rows(x, "x"))
+        return self._test(quat.as_unit_rows(x, "x"))
 
     def is_valid(self, x: ArrayLike) -> BoolArray:
         """``test(x)[0]``: whether each rotation lies in the learned region, shape (n,)."""
-        return self._test(_check_rows(x, "x"))[0]
+        return self._test(quat.as_unit_rows(x, "x"))[0]
 
     def distance(self, x: ArrayLike) -> Array:
         """``test(x)[1]``: hull distance of each rotation (radians), shape (n,)."""
-        return self._test(_check_rows(x, "x"))[1]
+        return self._test(quat.as_unit_rows(x, "x"))[1]
 
     # ---------------------------------------------------------------------------------- correcting
 
@@ -1755,7 +1748,7 @@ class LocalBoundary:
             hull distance of the input (see :meth:`test`); ``halvings`` counts every stage's steps.
             ``resolved`` is True for every row (each stage's target passes the test).
         """
-        xq = _check_rows(x, "x")
+        xq = quat.as_unit_rows(x, "x")
         if int(halvings) != halvings or halvings < 0:
             raise ValueError(f"Expected `halvings` to be a non-negative integer, got {halvings!r}.")
         halvings = int(halvings)
