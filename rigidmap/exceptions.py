@@ -15,4 +15,4 @@ class NotFittedError(ValueError, AttributeError):
     @classmethod
     def of(cls, estimator: object) -> NotFittedError:
         name = type(estimator).__name__
-        return cls(f"This {name} instance is not fitted yet; call `fit` (or `load`) first.")
+        return cls(f"This {name} is not fitted yet; call fit(patterns) or load(path) first.")
