@@ -1,11 +1,11 @@
 """Cleanup throughput of the default mode against the paper's mode, side by side (issue 5).
 
-For each real pair of ``benchmarks/eval_accuracy.py`` (``REAL_PAIRS``): train one default-mode
+For each real pair of ``lab/evaluation.py`` (``REAL_PAIRS``): train one default-mode
 model set (the paper-mode set is the same maps without their local boundary,
-``eval_accuracy._paper_models``), build a long test take by repeating the pair's BVH test take's
+``evaluation._paper_models``), build a long test take by repeating the pair's BVH test take's
 MOTION block ``--repeats`` times (in a temporary folder; the Theia C3D half is used as it is),
 inject the evaluation's
-corruptions (``eval_accuracy.corrupt``, ~2 % of cells), then time :func:`mocap_clean.clean` on it
+corruptions (``evaluation.corrupt``, ~2 % of cells), then time :func:`mocap_clean.clean` on it
 for each mode, alternating the modes within each run, as medians over ``--runs`` runs:
 
 - ``paper+t`` / ``default+t``: with temporal evidence (the default cleanup);
@@ -46,7 +46,7 @@ def _load(name: str) -> Any:
     return mod
 
 
-ev = _load("eval_accuracy")
+ev = importlib.import_module("lab.evaluation")
 bp = _load("bench_pipeline")
 
 MODES = ("paper+t", "default+t", "paper", "default")

@@ -485,7 +485,18 @@ def experiment(
     """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from .experiments import EXPERIMENTS, run_experiment
+    # The experiments live in the checkout's lab/ bench, beside the package, not in the wheel.
+    checkout = str(Path(__file__).resolve().parents[1])
+    if Path(checkout, "lab", "experiments.py").is_file() and checkout not in sys.path:
+        sys.path.append(checkout)
+    try:
+        from lab.experiments import EXPERIMENTS, run_experiment
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("lab", "lab.experiments"):
+            raise
+        raise ConfigError(
+            "the experiment command runs from a source checkout of mocap-clean: lab/ not found"
+        ) from None
 
     if name not in (*EXPERIMENTS, "all"):
         raise ConfigError(

@@ -13,7 +13,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-_MODULES = {"quaternion", "layouts", "limits", "metrics", "correction", "maps", "som", "demo"}
+_MODULES = {"quaternion", "layouts", "limits", "metrics", "correction", "maps", "som"}
 _NAMES = {
     "RigidMap": "maps",
     "QuaternionSOM": "som",

@@ -1,4 +1,4 @@
-"""Tests of the paper's experiments (``mocap_clean.experiments``): the quick run and its trends."""
+"""Tests of the paper's experiments (``lab.experiments``): the quick run and its trends."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mocap_clean import experiments as ex
+from lab import experiments as ex
 
 
 def _mean(df: pd.DataFrame, **where: object) -> pd.Series:

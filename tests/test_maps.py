@@ -358,25 +358,6 @@ def test_parameter_errors(kw: dict, word: str) -> None:
         RigidMap(**kw)
 
 
-# ---------------------------------------------------------------- demo
-
-
-def test_demo_quick_shows_what_issue_2_asks(capsys) -> None:
-    from rigidmap import demo
-
-    rows = demo.main(["--quick"])
-    out = capsys.readouterr().out
-    assert "Checks (issue 2)" in out and "hemisphere vs whole sphere" in out
-    assert len(rows) == 5
-    for r in rows:
-        assert r.dich["mse"] < r.raw["mse"]
-        # The ≥ 98 % of issue 2 is for the full run (2000 patterns); 500 patterns cover less.
-        assert r.dich_unchanged >= 0.9
-        assert r.raw_unchanged < 0.05
-        assert 0.75 < r.accuracy <= 1.0
-    assert rows[0].dich_unchanged >= 0.98  # the default map
-
-
 # ---------------------------------------------------------------- default mode (issue 5)
 
 

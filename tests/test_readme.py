@@ -1,7 +1,9 @@
-"""The README's examples run: the Python snippet, and the commands of "Using it" on the fixtures.
+"""The README's examples run: the Python snippet, the commands of "Using it" on the fixtures, and
+the lab bench's ``python -m lab.*`` commands from the root of the checkout.
 
 The first two set-up commands are run by tests/test_cli.py (``test_readme_first_command``) and by
-``.ci/run`` itself; the Theia pipeline by tests/test_pipeline.py; the quick experiment here.
+``.ci/run`` itself; the Theia pipeline by tests/test_pipeline.py; the quick experiment here; the
+quick demo by tests/test_demo.py.
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ from __future__ import annotations
 import re
 import shlex
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -73,3 +77,14 @@ def test_usage_commands_run_on_the_fixtures(tmp_path, monkeypatch):
 def test_readme_names_existing_pipelines(pipeline):
     assert f"pipelines/{pipeline}" in README
     assert (ROOT / "pipelines" / pipeline).is_file()
+
+
+def test_lab_commands_run_from_the_checkout():
+    modules = sorted(set(re.findall(r"python -m (lab\.\w+)", README)))
+    assert modules == ["lab.demo", "lab.evaluation"]
+    for module in modules:
+        done = subprocess.run(
+            [sys.executable, "-m", module, "--help"], cwd=ROOT, capture_output=True, text=True
+        )
+        assert done.returncode == 0, (module, done.stderr)
+        assert f"usage: python -m {module}" in done.stdout

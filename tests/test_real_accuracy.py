@@ -1,6 +1,6 @@
-"""Cleanup accuracy on real captures (issue 5, "What it must show", real-data bullet).
+"""Cleanup accuracy on real captures: the default cleanup against the paper's mode and a baseline.
 
-Per pair (``benchmarks/eval_accuracy.py``, :data:`REAL_PAIRS`): train a default-mode model set,
+Per pair (``lab/evaluation.py``, :data:`REAL_PAIRS`): train a default-mode model set,
 inject corruptions into ~2 % of the test take's cells (single-frame flips, runs of 5–40 frames rotated
 by a constant offset, small 20–40° excursions), clean, and score — in the same run — the paper's mode
 and the default mode (each with and without temporal evidence) and the nearest-training-frame
@@ -8,7 +8,7 @@ baseline. The default cleanup (default mode + temporal evidence) must reach reca
 clean cells flagged invalid (novel cells are not invalid), with ≥ 95 % of its corrected cells nearer
 the original than the corruption, and beat the baseline, on every pair; and on the takes without
 corruptions (the test take and the training takes) it must flag almost nothing. The table is printed (run with ``-s``);
-``python benchmarks/eval_accuracy.py --real`` prints the same table.
+``python -m lab.evaluation --real`` prints the same table.
 
 Pairs: CMU, GAMES-105, and three C3D takes split into a training first half and a test second half
 (Theia3D ROTATION poses; the two Vicon Plug-in-Gait samples, Euler joint angles). The C3D halves
@@ -21,18 +21,14 @@ Maps are small (``REAL_MAP``: 1000 nodes, 10 epochs, ≤ 4000 patterns) to keep 
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 from conftest import shared_file
 
-pytestmark = pytest.mark.shared_data
+from lab import evaluation as ev
 
-_EVAL = Path(__file__).resolve().parents[1] / "benchmarks" / "eval_accuracy.py"
-_spec = importlib.util.spec_from_file_location("eval_accuracy", _EVAL)
-ev = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(ev)
+pytestmark = pytest.mark.shared_data
 
 MIN_RECALL = 0.95
 MAX_CLEAN_FLAG_PCT = 2.0

@@ -1,9 +1,9 @@
-"""Demo: the paper's mode on a virtual limb with a 90° cone and free twist.
+"""Demo: the paper's method on a virtual limb with a 90° cone and free twist.
 
-Run::
+Run from the root of a source checkout::
 
-    python -m rigidmap.demo            # 2,000 training patterns, 10,000 mixed test inputs (50/50)
-    python -m rigidmap.demo --quick    # 500 patterns, 2,000 test inputs, 500 nodes (a smoke test)
+    python -m lab.demo            # 2,000 training patterns, 10,000 mixed test inputs (50/50)
+    python -m lab.demo --quick    # 500 patterns, 2,000 test inputs, 500 nodes (a smoke test)
 
 For each map — Rigid Maps on hemisphere and whole-sphere layouts (the default superfib layout and
 the paper's union720) and the 25×25 quaternion SOM — it prints, for the raw response (every input
@@ -11,7 +11,9 @@ replaced by ``respond``) and for the threshold + dichotomic correction (``correc
 against the ideal correction (4-D chord², sign-aligned), the mean and 95th-percentile angular
 error on truly valid and truly invalid inputs, the validity accuracy and the fraction of valid
 inputs left unchanged. The ideal is :meth:`rigidmap.limits.SwingCone.project` (with the twist free,
-the nearest valid rotation). The checks issue 2 asks for are printed at the end.
+the nearest valid rotation). At the end it checks that the dichotomic correction beats the raw
+response and leaves at least 98 % of the valid inputs unchanged, and compares the hemisphere
+layout with the whole sphere.
 """
 
 from __future__ import annotations
@@ -94,9 +96,7 @@ def _print(rows: list[Row]) -> None:
 
 
 def main(argv: list[str] | None = None) -> list[Row]:
-    ap = argparse.ArgumentParser(
-        prog="python -m rigidmap.demo", description=__doc__.splitlines()[0]
-    )
+    ap = argparse.ArgumentParser(prog="python -m lab.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (a smoke test)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the maps (data seeds are fixed)")
     args = ap.parse_args(argv)
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> list[Row]:
     rows = [evaluate(name, make, train, test, cone) for name, make in makers]
     _print(rows)
 
-    print("\nChecks (issue 2):")
+    print("\nChecks:")
     for r in rows:
         better = r.dich["mse"] < r.raw["mse"]
         kept = r.dich_unchanged >= 0.98

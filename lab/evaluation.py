@@ -1,4 +1,4 @@
-"""Cleanup accuracy (issue 5): the default mode against the paper's mode and the nearest-frame baseline.
+"""Cleanup accuracy: the default mode against the paper's mode and the nearest-frame baseline.
 
 Synthetic part (``--synthetic``): three reference regions with exact answers (:mod:`rigidmap.limits`):
 
@@ -25,13 +25,13 @@ mixed test set (10,000 inputs, half valid, independent draw) and score against t
 Each figure is the median over ``--seeds`` seeds (training and test sets redrawn per seed).
 
 Methods: ``default`` = :class:`rigidmap.boundary.LocalBoundary` (what ``RigidMap()`` stores beside
-its weights), ``paper`` = ``RigidMap(method="paper")`` when :mod:`rigidmap.maps` is available,
-``baseline`` = :class:`rigidmap.baseline.NearestFrameBaseline` (25°).
+its weights), ``paper`` = ``RigidMap(method="paper")``, ``baseline`` =
+:class:`rigidmap.baseline.NearestFrameBaseline` (25°).
 
 ``--speed`` measures ``is_valid`` and ``correct`` throughput on take-like queries (95 % valid).
 ``--sweep`` scans the default mode's ``k`` and ``quantile`` on ``cone90`` (how the defaults were set).
 
-``--real`` (issue 5, real captures; ``tests/test_real_accuracy.py`` asserts on the same code): per
+``--real`` (real captures; ``tests/test_real_accuracy.py`` asserts on the same code): per
 pair, train a model set, inject corruptions (:func:`corrupt` — single-frame flips, runs of 5–40
 frames rotated by a constant 45–180° offset, small 20–40° excursions of 5–20 frames, ~2 % of cells)
 and clean; per method: ``recall`` (corrupted cells flagged invalid: ``valid`` and ``novel`` both
@@ -45,17 +45,17 @@ per pair × method. Then the same models clean the takes **without** corruptions
 each training take and :data:`EXTRA_CLEAN_TAKES` — and the share of their cells flagged invalid is
 printed (all false flags: nothing there was corrupted).
 
-Usage::
+Usage, from the root of a source checkout::
 
-    python benchmarks/eval_accuracy.py --synthetic            # full table (a few minutes)
-    python benchmarks/eval_accuracy.py --synthetic --quick    # one seed, 2,000 and 6,000 only
-    python benchmarks/eval_accuracy.py --speed
-    python benchmarks/eval_accuracy.py --sweep
-    python benchmarks/eval_accuracy.py --synthetic --default '{"surface": false}'  # hull test alone
-    python benchmarks/eval_accuracy.py --real
-    python benchmarks/eval_accuracy.py --real --real-seeds 3   # corruption seeds 0, 1, 2
-    python benchmarks/eval_accuracy.py --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3
-    python benchmarks/eval_accuracy.py --real --pairs theia --real-seeds 3 --whole-runs
+    python -m lab.evaluation --synthetic            # full table (a few minutes)
+    python -m lab.evaluation --synthetic --quick    # one seed, 2,000 and 6,000 only
+    python -m lab.evaluation --speed
+    python -m lab.evaluation --sweep
+    python -m lab.evaluation --synthetic --default '{"surface": false}'  # hull test alone
+    python -m lab.evaluation --real
+    python -m lab.evaluation --real --real-seeds 3   # corruption seeds 0, 1, 2
+    python -m lab.evaluation --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3
+    python -m lab.evaluation --real --pairs theia --real-seeds 3 --whole-runs
 
 Pairs (:data:`REAL_PAIRS`): ``cmu``, ``games105``, and three C3D takes cleaned as halves of one
 take (:func:`split_take`): ``theia``, ``pig_motion3`` and ``pig_sample09`` (Vicon Plug-in-Gait).
@@ -66,9 +66,7 @@ On the C3D halves each joint gets 3 corrupted cells and runs are cut to 3 frames
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -76,9 +74,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from rigidmap import limits
+from rigidmap import RigidMap, limits
 from rigidmap import quaternion as quat
 from rigidmap.baseline import NearestFrameBaseline
 from rigidmap.boundary import LocalBoundary
@@ -103,10 +99,6 @@ def regions() -> dict[str, limits.Limit]:
     }
 
 
-def _paper_available() -> bool:
-    return importlib.util.find_spec("rigidmap.maps") is not None
-
-
 def make_methods(names: list[str], **default_kw: Any) -> dict[str, Callable[[np.ndarray], Any]]:
     """Factories ``fit(patterns) -> fitted model`` for the requested methods."""
     out: dict[str, Callable[[np.ndarray], Any]] = {}
@@ -114,11 +106,6 @@ def make_methods(names: list[str], **default_kw: Any) -> dict[str, Callable[[np.
         if name == "default":
             out[name] = lambda p, kw=default_kw: LocalBoundary(**kw).fit(p)
         elif name == "paper":
-            if not _paper_available():
-                print("# paper mode skipped: rigidmap.maps is not available yet", file=sys.stderr)
-                continue
-            from rigidmap.maps import RigidMap
-
             out[name] = lambda p: RigidMap(method="paper").fit(p)
         elif name == "baseline":
             out[name] = lambda p: NearestFrameBaseline(25.0).fit(p)
@@ -615,7 +602,11 @@ def format_clean(row: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m lab.evaluation",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     ap.add_argument("--synthetic", action="store_true", help="the synthetic accuracy table")
     ap.add_argument("--quick", action="store_true", help="one seed, sizes 2000 and 6000")
     ap.add_argument("--speed", action="store_true", help="is_valid / correct throughput")
