@@ -35,7 +35,6 @@ import copy
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import re
 import shutil
@@ -50,10 +49,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigidmap import quaternion as Q
+from rigidmap.temporal import TemporalRule
 
 from . import __version__
 from .errors import ConfigError, MocapError, ModelError, SkeletonMismatchError
+from .io.hashing import file_sha256
 from .motion import Motion
+from .workers import process_pool
 
 __all__ = [
     "CONSTANT_MAX_NODES",
@@ -174,9 +176,7 @@ def _strided(n: int, m: int) -> NDArray[np.int64]:
 
 def _cleanup_rule() -> dict[str, Any]:
     """The temporal-evidence rule :func:`mocap_clean.cleanup.clean` applies to default-mode maps."""
-    from .cleanup import TEMPORAL_RULE  # imported here: cleanup imports this module
-
-    return {"temporal": dict(TEMPORAL_RULE), "correct_novel": False}
+    return {"temporal": TemporalRule().record(), "correct_novel": False}
 
 
 def _jsonable(value: Any) -> Any:
@@ -230,12 +230,6 @@ def set_threshold(rm: Any, angle: float) -> None:
         rm._chord_threshold = (
             float(2.0 * math.sin(float(angle) / 4.0)) if angle > 0 else float(angle)
         )
-
-
-def _worker_init() -> None:
-    """Keep each training process to one thread (the pool provides the parallelism)."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ[var] = "1"
 
 
 def _fit(task: _Task) -> tuple[str, Any, float]:
@@ -292,11 +286,7 @@ def _run_tasks(
             yield out
         return
     if pool == "process":
-        executor: cf.Executor = cf.ProcessPoolExecutor(
-            max_workers=n_jobs,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_worker_init,
-        )
+        executor: cf.Executor = process_pool(n_jobs)  # one thread per training process
     else:
         executor = cf.ThreadPoolExecutor(max_workers=n_jobs)
     try:
@@ -588,8 +578,6 @@ class ModelSet:
             boundary = getattr(rm, "boundary_", None)
             if boundary is not None:  # default mode: leave-out block, quantile, ε, cover
                 joint_entries[name]["calibration"] = dict(boundary.calibration_)
-
-        from .batch import file_sha256
 
         inputs = []
         for m in motions:

@@ -1,0 +1,362 @@
+"""The temporal rule on quaternion tracks: glitches are discontinuities, novel motion is smooth.
+
+A joint's track is split at its jumps and gaps; the short pieces that jump out of the motion and
+back (:func:`excursions`) are the glitches a region test alone misses or cannot tell from novel
+motion. :class:`TemporalRule` holds the rule's values; every function here takes it as an argument.
+
+Arrays in, arrays out: tracks are ``(n, 4)`` unit quaternions (scalar first) of one joint, in frame
+order, with their frame indices (a difference above 1 is a gap).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import quaternion as Q
+
+__all__ = [
+    "TemporalRule",
+    "corrected_excursions",
+    "excursion_offsets",
+    "excursions",
+    "has_strong_step",
+]
+
+
+@dataclass(frozen=True)
+class TemporalRule:
+    """The temporal rule: which pieces of a joint's track are glitches, and how they are corrected.
+
+    **Jumps.** The track (its present frames, made sign-continuous) is split at every step whose
+    rotation angle exceeds ``max(jump_min_deg, jump_factor × the median of the step_neighbours
+    steps on each side of it)`` (per frame), and at gaps (a step across a gap is a break, not a
+    jump).
+
+    **Excursions.** Two-sided: up to ``max_merge`` consecutive segments, at most
+    ``max_excursion_s`` in all, between two jumps, whose outer frames join without them
+    (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps). One-sided: one
+    segment of at most ``max_excursion_s`` between a jump and a gap or the take's edge, shorter
+    than the segment across the jump (the motion is the longer part). Two-sided candidates are
+    taken first, then one-sided ones, shortest first, without overlaps; each jump bounds at most
+    one excursion.
+
+    **Jumping back.** A two-sided excursion jumps back when both its jumps exceed
+    ``max(strong_min_deg, strong_factor × their typical step)`` and the local-frame offsets to the
+    neighbours at its two ends (``x_first⁻¹·x_before``, ``x_last⁻¹·x_after``) differ by at most the
+    two allowed steps and by at most ``back_share`` × the smaller jump: the run is the motion under
+    one constant offset (a small glitch that stays inside the learned region).
+
+    **Correction.** An excursion is corrected when at least ``excursion_failing_share`` of its
+    frames fail the region test, or when it jumps back, whatever the region test says. Its frames
+    get the local-frame offset that maps its ends onto the neighbours across its jumps
+    (slerp-blended across the run; constant with one jump), so the run joins both neighbours;
+    then the map corrects what still fails. A cell that fails the region test outside the
+    corrected excursions is **novel** (smooth motion the training did not show): reported, not
+    corrected.
+
+    Each default was chosen by measurement on real captures (docs/tuning.md, "Temporal rule").
+    """
+
+    #: Floor of a jump (degrees per frame): a step below it is never a jump.
+    jump_min_deg: float = 5.0
+    #: A jump exceeds this many times the typical (median neighbouring) step.
+    jump_factor: float = 4.0
+    #: Steps on each side whose median is the typical step (3 let two flips a frame apart hide).
+    step_neighbours: int = 4
+    #: Longest excursion (seconds).
+    max_excursion_s: float = 1.0
+    #: Most consecutive segments in one two-sided excursion (real motion inside a long glitch).
+    max_merge: int = 3
+    #: Share of an excursion's frames that must fail the region test for it to be corrected.
+    excursion_failing_share: float = 0.5
+    #: Floor of a strong jump (degrees per frame, not scaled by the rate: glitches do not shrink).
+    strong_min_deg: float = 15.0
+    #: A strong jump exceeds this many times the typical step (the factor carries the rate).
+    strong_factor: float = 10.0
+    #: The two end offsets of a run that jumps back differ by at most this share of its jumps.
+    back_share: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("step_neighbours", "max_merge"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"Expected `{name}` to be an integer >= 1, got {value!r}.")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"Expected `{f.name}` to be a finite number >= 0, got {value!r}.")
+
+    def record(self) -> dict[str, object]:
+        """The rule as manifests record it: its values (``dataclasses.asdict``) and, before each
+        group of values, the part of the rule they set, in words."""
+        record: dict[str, object] = {}
+        for name, value in dataclasses.asdict(self).items():
+            if name in _WORDS_BEFORE:
+                key, words = _WORDS_BEFORE[name]
+                record[key] = words
+            record[name] = value
+        record.update(_WORDS_AFTER)
+        return record
+
+
+_WORDS_BEFORE = {
+    "jump_min_deg": (
+        "jump",
+        "step > max(jump_min_deg, jump_factor * median of the step_neighbours steps on each side)",
+    ),
+    "max_excursion_s": (
+        "excursion",
+        "up to max_merge consecutive segments, <= max_excursion_s in all, between two jumps, "
+        "whose outer frames join without them (angle(before, after) <= own path + the two "
+        "allowed steps); or one segment between a jump and a gap/edge, shorter than the segment "
+        "across the jump; two-sided first, shortest first, no overlaps, each jump bounding one "
+        "excursion at most",
+    ),
+    "strong_min_deg": (
+        "jumps_back",
+        "two-sided, both jumps > max(strong_min_deg, strong_factor * their typical step), "
+        "local-frame offsets to the neighbours at both ends within the two allowed steps and "
+        "within back_share * the smaller jump of each other",
+    ),
+}
+_WORDS_AFTER = {
+    "corrected": "an excursion with >= excursion_failing_share of its frames failing the region "
+    "test, or one that jumps back (whatever the region test says)",
+    "novel": "fails the region test outside any corrected excursion (smooth): reported, not "
+    "corrected",
+    "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
+    "across the run, then the map's correction for what still fails the test",
+}
+
+
+def _nanmedian_rows(a: np.ndarray) -> np.ndarray:
+    """Median of each row ignoring NaN (NaN for an all-NaN row); rows are short, so sort them.
+
+    ``np.nanmedian`` costs ~0.4 ms per call on these windows, half of :func:`excursions`.
+    """
+    srt = np.sort(a, axis=1)  # NaN last
+    count = np.count_nonzero(~np.isnan(a), axis=1)
+    lo = np.take_along_axis(srt, np.maximum(count - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    hi = np.take_along_axis(srt, (count // 2)[:, None], axis=1)[:, 0]
+    return np.where(count > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _windows(per: np.ndarray, h: int) -> np.ndarray:
+    """The ``h`` values before and the ``h`` after each value (itself excluded), NaN-padded.
+
+    Returns shape (m, 2h): columns ``0..h-1`` before (far to near), ``h..2h-1`` after (near to far).
+    """
+    m = per.size
+    pad = np.concatenate([np.full(h, np.nan), per, np.full(h, np.nan)])
+    return np.stack([pad[h + o : h + o + m] for o in range(-h, h + 1) if o != 0], axis=1)
+
+
+def excursions(
+    x: np.ndarray,
+    rows: np.ndarray,
+    frame_time: float,
+    *,
+    rule: TemporalRule = TemporalRule(),
+    continuous: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Split one joint's track at its discontinuities and find the excursions (:class:`TemporalRule`).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 4)
+        The joint's present frames, in frame order (any signs; made sign-continuous here).
+    rows : ndarray of int, shape (n,)
+        Their frame indices (increasing; a difference > 1 is a gap).
+    frame_time : float
+        Seconds per frame.
+    rule : TemporalRule
+        The rule's values.
+    continuous : ndarray, shape (n, 4), optional
+        ``make_continuous(x)`` when the caller already has it.
+
+    Returns
+    -------
+    group : ndarray of int, shape (n,)
+        Excursion id of each frame, −1 outside excursions. An excursion is one segment or a few
+        consecutive ones (real motion inside a glitch may itself hold a spurious jump).
+    left, right : ndarray of bool, shape (n_excursions,)
+        Whether the excursion starts / ends at a jump (else at a gap or the take's edge).
+    back : ndarray of bool, shape (n_excursions,)
+        Whether it **jumps back**: two-sided, both jumps strong, and the jump back undoes the jump
+        out — a glitch on temporal evidence alone.
+    """
+    n = x.shape[0]
+    group = np.full(n, -1, dtype=np.int64)
+    none = np.zeros(0, dtype=bool)
+    if n < 2:
+        return group, none, none, none
+    xc = Q.make_continuous(x) if continuous is None else continuous
+    step = np.degrees(Q.angle(xc[:-1], xc[1:]))
+    frames = np.diff(rows)
+    per = step / frames
+    m = per.size
+    # Typical step around each step: the median of its neighbours on each side (itself
+    # excluded), so a step is a jump only against the motion's own local speed.
+    typical = np.nan_to_num(_nanmedian_rows(_windows(per, rule.step_neighbours)))
+    tau = np.maximum(rule.jump_min_deg, rule.jump_factor * typical)
+    strong = step > np.maximum(rule.strong_min_deg, rule.strong_factor * typical)
+    jump = (frames == 1) & (step > tau)
+    cut = jump | (frames > 1)
+    starts = np.flatnonzero(np.concatenate([[True], cut]))
+    ends = np.concatenate([starts[1:] - 1, [n - 1]])
+    n_seg = starts.size
+    left_jump = np.concatenate([[False], jump])[starts]
+    right_jump = np.concatenate([jump, [False]])[ends]
+    length = rows[ends] - rows[starts] + 1
+    path = np.concatenate([[0.0], np.cumsum(step)])
+    max_frames = rule.max_excursion_s / float(frame_time)
+    # Two-sided: segments i..k (k - i < max_merge, joined by jumps) jumping out at i and back at k,
+    # the frames on either side joining without them: angle(x_before, x_after) is at most the
+    # run's own path plus the two allowed steps (a clean stretch between two glitches fails this).
+    seg = np.arange(n_seg)
+    cand_i, cand_k, cand_back = [], [], []
+    joined = left_jump.copy()  # segments i..k all joined by jumps so far
+    for d in range(rule.max_merge):
+        k = seg + d
+        inside = k < n_seg
+        k = np.minimum(k, n_seg - 1)
+        if d > 0:
+            joined &= inside & left_jump[k]
+        total = rows[ends[k]] - rows[starts] + 1
+        before, after = np.maximum(starts - 1, 0), np.minimum(ends[k] + 1, n - 1)
+        s_in, s_out = before, np.minimum(ends[k], m - 1)  # the steps of the two jumps
+        bridge = np.degrees(Q.angle(xc[before], xc[after]))
+        allowed = path[ends[k]] - path[starts] + tau[s_in] + tau[s_out]
+        ok = inside & joined & right_jump[k] & (total <= max_frames) & (bridge <= allowed)
+        # Jumps back: strong jumps, and the offsets to the neighbours at both ends agree.
+        o_l = Q.multiply(Q.inverse(xc[starts]), xc[before])
+        o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
+        apart = np.degrees(Q.angle(o_l, o_r))
+        back = (
+            strong[s_in]
+            & strong[s_out]
+            & (apart <= tau[s_in] + tau[s_out])
+            & (apart <= rule.back_share * np.minimum(step[s_in], step[s_out]))
+        )
+        cand_i.append(seg[ok])
+        cand_k.append(k[ok])
+        cand_back.append(back[ok])
+    # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
+    # segment across its jump.
+    longer_left = np.concatenate([[True], length[:-1] > length[1:]])
+    longer_right = np.concatenate([length[1:] > length[:-1], [True]])
+    one = (length <= max_frames) & (
+        (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
+    )
+    cand_i.append(seg[one])
+    cand_k.append(seg[one])
+    cand_back.append(np.zeros(int(one.sum()), dtype=bool))
+    ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
+    # Two-sided candidates first (the stronger evidence), shortest first: the glitch itself, not a
+    # stretch of motion around it; no overlaps, and each jump bounds one excursion at most (the
+    # clean frame between two flips, or a stretch between two glitches, is not one itself).
+    one_sided = np.arange(ci.size) >= ci.size - int(one.sum())
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], one_sided))
+    taken = np.zeros(n_seg, dtype=bool)
+    lefts, rights, backs = [], [], []
+    for i, k, b in zip(ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), strict=True):
+        if taken[i : k + 1].any():  # a few candidates per take: no per-frame loop
+            continue
+        if (left_jump[i] and taken[i - 1]) or (right_jump[k] and taken[min(k + 1, n_seg - 1)]):
+            continue  # one of its jumps already bounds an excursion
+        taken[i : k + 1] = True
+        group[starts[i] : ends[k] + 1] = len(lefts)
+        lefts.append(bool(left_jump[i]))
+        rights.append(bool(right_jump[k]))
+        backs.append(bool(b))
+    return group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs))
+
+
+def has_strong_step(continuous: np.ndarray, rule: TemporalRule = TemporalRule()) -> bool:
+    """Whether some step of the sign-continuous track ``continuous`` (shape (n, 4)) exceeds
+    ``rule.strong_min_deg`` (else no excursion can jump back)."""
+    xc = continuous
+    return bool(np.any(Q.angle(xc[:-1], xc[1:]) > math.radians(rule.strong_min_deg)))
+
+
+def corrected_excursions(
+    group: np.ndarray, back: np.ndarray, failing: np.ndarray, rule: TemporalRule = TemporalRule()
+) -> np.ndarray:
+    """The excursions the rule corrects: enough failing frames, or jumping back.
+
+    Parameters
+    ----------
+    group : ndarray of int, shape (n,)
+        Excursion id of each frame (−1 outside), from :func:`excursions`.
+    back : ndarray of bool, shape (n_excursions,)
+        Whether each excursion jumps back, from :func:`excursions`.
+    failing : ndarray of bool, shape (n,)
+        Frames that fail the region test.
+    rule : TemporalRule
+
+    Returns
+    -------
+    ndarray of int
+        Ids of the corrected excursions, increasing.
+    """
+    inside = group >= 0
+    n_fail = np.bincount(group[inside & failing], minlength=back.size)
+    size = np.bincount(group[inside], minlength=back.size)
+    enough = (n_fail > 0) & (n_fail >= rule.excursion_failing_share * size)
+    return np.flatnonzero(enough | back)  # back: a glitch even inside the learned region
+
+
+def excursion_offsets(
+    x: np.ndarray,
+    continuous: np.ndarray,
+    group: np.ndarray,
+    pick: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Track rotations of the frames of the excursions ``pick`` with the jumps removed.
+
+    Each anchored side's offset (local frame, ``x_first⁻¹·x_before``, ``x_last⁻¹·x_after``) maps the
+    excursion's end frame onto its neighbour across the jump; offsets are slerp-blended across the
+    run (one side only: constant), so the corrected run joins both neighbours without a step.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 4)
+        The track, in frame order.
+    continuous : ndarray, shape (n, 4)
+        ``make_continuous(x)``.
+    group, left, right
+        From :func:`excursions`.
+    pick : ndarray of int
+        The excursions to correct (non-empty), e.g. :func:`corrected_excursions`.
+
+    Returns
+    -------
+    idx : ndarray of int, shape (m,)
+        Positions (into ``x``) of the excursions' frames.
+    y : ndarray, shape (m, 4)
+        Their rotations with the offsets applied, in the hemisphere of ``x[idx]``.
+    """
+    xc = continuous
+    n = x.shape[0]
+    idx = np.flatnonzero(np.isin(group, pick))
+    g = group[idx]
+    first = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
+    starts = idx[first]
+    ends = np.concatenate([idx[first[1:] - 1], [idx[-1]]])
+    lj, rj = left[g[first]], right[g[first]]
+    o_l = Q.multiply(Q.inverse(xc[starts]), xc[np.maximum(starts - 1, 0)])
+    o_r = Q.multiply(Q.inverse(xc[ends]), xc[np.minimum(ends + 1, n - 1)])
+    o_l = np.where(lj[:, None], o_l, o_r)  # one anchor only: constant offset
+    o_r = np.where(rj[:, None], o_r, o_l)
+    counts = ends - starts + 1
+    member = np.repeat(np.arange(starts.size), counts)
+    span = np.maximum(counts - 1, 1)[member]
+    u = np.where(counts[member] > 1, (idx - starts[member]) / span, 0.5)
+    off = Q.slerp(o_l[member], o_r[member], u)
+    return idx, Q.align_hemisphere(Q.multiply(xc[idx], off), x[idx])
