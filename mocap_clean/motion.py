@@ -277,7 +277,7 @@ class Motion:
                 fr = frames[sel]
                 ref = values[fr][:, cols]
                 ref = np.where(np.isfinite(ref), ref, 0.0)
-                values[np.ix_(fr, cols)] = Q.euler_nearest(new_q[sel], order, ref)
+                values[np.ix_(fr, cols)] = Q.euler_nearest(new_q[sel], order, ref, degrees=True)
         return dataclasses.replace(self, quaternions=quats, changed=changed, values=values)
 
     def summary(self) -> dict[str, Any]:

@@ -1,14 +1,16 @@
 """Unit-quaternion maths, vectorised over leading axes.
 
 Convention: arrays of shape ``(..., 4)``, **scalar first** ``(w, x, y, z)``, float64, Hamilton product.
-``q`` and ``-q`` are the same rotation; every distance here is antipodal-aware. Angles are radians
-unless a function takes ``degrees=True``.
+``q`` and ``-q`` are the same rotation; every distance here is antipodal-aware. Angles are radians;
+the Euler conversions take ``degrees=True``, in scipy's argument order (``from_euler(seq, angles)``).
 
 scipy's :class:`~scipy.spatial.transform.Rotation` is scalar last by default; the conversions in this
 module pass ``scalar_first=True`` and are the only place that boundary is crossed.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,6 +23,7 @@ __all__ = [
     "as_quat",
     "as_rotation",
     "as_unit_rows",
+    "check_seq",
     "chord",
     "conjugate",
     "dot",
@@ -339,50 +342,80 @@ def as_rotation(q: ArrayLike) -> Rotation:
     return Rotation.from_quat(normalize(q), scalar_first=True)
 
 
-def _check_order(order: str) -> str:
+def check_seq(seq: str) -> str:
+    """Return ``seq`` if it is an intrinsic Euler axis sequence, else raise ``ValueError``.
+
+    A sequence is three upper-case axes from ``"XYZ"`` with no axis twice in a row: the six
+    Tait–Bryan orders (``"ZXY"``) and the six proper Euler orders (``"ZXZ"``).
+    """
     if (
-        len(order) != 3
-        or not order.isupper()
-        or set(order) - set("XYZ")
-        or order[0] == order[1]
-        or order[1] == order[2]
+        len(seq) != 3
+        or not seq.isupper()
+        or set(seq) - set("XYZ")
+        or seq[0] == seq[1]
+        or seq[1] == seq[2]
     ):
         raise ValueError(
             f"Expected an intrinsic Euler order of three upper-case axes from 'XYZ' with no axis "
-            f"repeated twice in a row (e.g. 'ZXY'), got {order!r}."
+            f"repeated twice in a row (e.g. 'ZXY'), got {seq!r}."
         )
-    return order
+    return seq
 
 
-def from_euler(angles: ArrayLike, order: str, *, degrees: bool = True) -> Array:
-    """Intrinsic Euler angles ``(..., 3)`` in the listed ``order`` → quaternions ``(..., 4)``.
+def from_euler(seq: str, angles: ArrayLike, *, degrees: bool = False) -> Array:
+    """Intrinsic Euler angles → quaternions, as ``Rotation.from_euler(seq, angles)``.
 
-    ``order`` is upper case (intrinsic), e.g. a BVH ``Zrotation Xrotation Yrotation`` is ``"ZXY"``;
-    angle ``i`` is about axis ``order[i]``.
+    Parameters
+    ----------
+    seq : str
+        Intrinsic axis sequence, three upper-case letters from ``"XYZ"`` (Tait–Bryan ``"ZXY"`` or
+        proper Euler ``"ZXZ"``); angle ``i`` is about axis ``seq[i]``. A BVH channel list
+        ``Zrotation Xrotation Yrotation`` is ``"ZXY"``.
+    angles : array_like, shape (..., 3)
+        Angles, radians (degrees with ``degrees=True``).
+    degrees : bool
+        Whether ``angles`` are in degrees.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Unit quaternions, scalar first.
     """
     angles = np.asarray(angles, dtype=np.float64)
     if angles.shape[-1] != 3:
         raise ValueError(f"Expected `angles` to have shape (..., 3), got {angles.shape}.")
-    rot = Rotation.from_euler(_check_order(order), angles.reshape(-1, 3), degrees=degrees)
+    rot = Rotation.from_euler(check_seq(seq), angles.reshape(-1, 3), degrees=degrees)
     return from_rotation(rot).reshape(*angles.shape[:-1], 4)
 
 
-def as_euler(q: ArrayLike, order: str, *, degrees: bool = True) -> Array:
-    """Quaternions ``(..., 4)`` → intrinsic Euler angles ``(..., 3)`` (scipy's principal range)."""
+def as_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> Array:
+    """Quaternions → intrinsic Euler angles in scipy's principal range, as ``Rotation.as_euler``.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 4)
+        Quaternions, scalar first (normalised here).
+    seq : str
+        Intrinsic axis sequence (see :func:`from_euler`).
+    degrees : bool
+        Whether to return degrees.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Angles, radians (degrees with ``degrees=True``). At gimbal lock the third angle is 0.
+    """
     q = as_quat(q)
     rot = as_rotation(q.reshape(-1, 4))
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            # Gimbal lock: scipy warns and sets the third angle to zero; the rotation is still exact.
-            warnings.simplefilter("ignore", UserWarning)
-            e = rot.as_euler(_check_order(order), degrees=degrees)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        # Gimbal lock: scipy warns and sets the third angle to zero; the rotation is still exact.
+        warnings.simplefilter("ignore", UserWarning)
+        e = rot.as_euler(check_seq(seq), degrees=degrees)
     return e.reshape(*q.shape[:-1], 3)
 
 
-def euler_nearest(q: ArrayLike, order: str, reference: ArrayLike, *, degrees: bool = True) -> Array:
-    """Euler angles of ``q`` in ``order``, chosen among all equivalent triples nearest ``reference``.
+def euler_nearest(q: ArrayLike, seq: str, reference: ArrayLike, *, degrees: bool = False) -> Array:
+    """Euler angles of ``q`` in ``seq``, chosen among all equivalent triples nearest ``reference``.
 
     Each rotation has two Euler triples in the principal range (for Tait–Bryan orders
     ``(a, b, c)`` and ``(a + π, π − b, c + π)``; for proper Euler orders ``(a + π, −b, c + π)``),
@@ -393,17 +426,25 @@ def euler_nearest(q: ArrayLike, order: str, reference: ArrayLike, *, degrees: bo
     Parameters
     ----------
     q : array_like, shape (..., 4)
-    order : str
-        Intrinsic order, e.g. ``"ZXY"``.
+        Quaternions, scalar first.
+    seq : str
+        Intrinsic axis sequence, e.g. ``"ZXY"`` (see :func:`from_euler`).
     reference : array_like, shape (..., 3)
         Angles to stay near, same units as the output.
+    degrees : bool
+        Whether ``reference`` and the result are in degrees.
+
+    Returns
+    -------
+    ndarray, shape (..., 3)
+        Angles, radians (degrees with ``degrees=True``).
     """
     full = 360.0 if degrees else 2.0 * np.pi
     half = full / 2.0
     ref = np.asarray(reference, dtype=np.float64)
-    e1 = as_euler(q, order, degrees=degrees)
+    e1 = as_euler(q, seq, degrees=degrees)
     e2 = e1.copy()
-    if order[0] == order[2]:
+    if seq[0] == seq[2]:
         e2[..., 0] += half
         e2[..., 1] = -e2[..., 1]
         e2[..., 2] += half

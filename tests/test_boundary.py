@@ -249,7 +249,7 @@ def test_flat_region_one_degree_of_freedom():
     inside = np.radians(np.array([0.0, 45.0, 100.0]))
     q_in = np.stack([np.cos(inside / 2), np.sin(inside / 2), 0 * inside, 0 * inside], axis=1)
     assert lb.is_valid(q_in).all()
-    off = quat.multiply(q_in, quat.from_euler([[0, 25, 0]] * 3, "XYZ"))
+    off = quat.multiply(q_in, quat.from_euler("XYZ", [[0, 25, 0]] * 3, degrees=True))
     res = lb.correct(off)
     assert not res.valid.any() and res.resolved.all()
     # corrected back near the hinge's axis: little y/z rotation left
@@ -422,7 +422,7 @@ def test_surface_path_off_for_a_thin_slab():
     hinge = np.stack([np.cos(ang / 2), np.sin(ang / 2), 0 * ang, 0 * ang], axis=1)
     noisy = quat.multiply(hinge, quat.exp_map(rng.normal(scale=np.radians(1.0), size=(3000, 3))))
     lb = LocalBoundary().fit(noisy)
-    probe = quat.multiply(hinge[:500], quat.from_euler([[0, 6, 0]] * 500, "XYZ"))
+    probe = quat.multiply(hinge[:500], quat.from_euler("XYZ", [[0, 6, 0]] * 500, degrees=True))
     s = lb._surface(probe)
     assert np.mean(np.isnan(s)) > 0.9
     assert not lb.is_valid(probe).any()

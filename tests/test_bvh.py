@@ -311,7 +311,11 @@ def test_every_euler_order(order: str, tmp_path: Path) -> None:
     assert m.rotation_orders == [order] * m.n_joints
     assert_same_rotations(m.quaternions, scipy_quaternions(m))
     ref = np.stack(
-        [Q.from_euler(m.values[:, m.rotation_columns[j]], order) for j in range(m.n_joints)], 1
+        [
+            Q.from_euler(order, m.values[:, m.rotation_columns[j]], degrees=True)
+            for j in range(m.n_joints)
+        ],
+        1,
     )
     assert_same_rotations(m.quaternions, ref)
     write_bvh(m, tmp_path / "same.bvh")
@@ -708,14 +712,18 @@ def test_quaternions_equal_rigidmap_from_euler_and_make_continuous() -> None:
     ref = np.zeros_like(m.quaternions)
     ref[..., 0] = 1.0
     for j, order in enumerate(m.rotation_orders):
-        ref[:, j] = Q.from_euler(m.values[:, m.rotation_columns[j]], order)
+        ref[:, j] = Q.from_euler(order, m.values[:, m.rotation_columns[j]], degrees=True)
     ref = Q.make_continuous(ref, axis=0)
     np.testing.assert_allclose(m.quaternions, ref, rtol=0, atol=1e-15)
     # long enough to cross the reader's frame blocks
     big = read_bvh(shared_file("bvh", "cmu_01_01.bvh"))
     ref = Q.make_continuous(
         np.stack(
-            [Q.from_euler(big.values[:, big.rotation_columns[j]], "ZYX") for j in range(31)], 1
+            [
+                Q.from_euler("ZYX", big.values[:, big.rotation_columns[j]], degrees=True)
+                for j in range(31)
+            ],
+            1,
         ),
         axis=0,
     )

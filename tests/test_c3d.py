@@ -250,7 +250,9 @@ def test_synthetic_write_changed_rotation_moves_descendants(
     m = read_c3d(path, tree=SYN_TREE)
     thigh = m.joint_index("thigh")
     frames = np.array([2, 20])
-    new = Q.multiply(m.quaternions[frames, thigh], Q.from_euler([[0.0, 30.0, 0.0]] * 2, "XYZ"))
+    new = Q.multiply(
+        m.quaternions[frames, thigh], Q.from_euler("XYZ", [[0.0, 30.0, 0.0]] * 2, degrees=True)
+    )
     out = write_c3d(m.replace_rotations(frames, [thigh, thigh], new), tmp_path / "out.c3d")
     back = read_c3d(out, tree=SYN_TREE)
     assert same_rotation(back.quaternions[frames, thigh], new).max() < 1e-6
@@ -281,7 +283,7 @@ def test_ratio_two_rate_and_write(tmp_path: Path) -> None:
     tree = {"a": "", "b": "a"}
     m = read_c3d(path, tree=tree)
     assert m.n_frames == 20 and m.frame_rate == pytest.approx(100.0)
-    new = Q.from_euler([[10.0, 20.0, 30.0]], "ZXY")
+    new = Q.from_euler("ZXY", [[10.0, 20.0, 30.0]], degrees=True)
     out = write_c3d(m.replace_rotations([7], [1], new), tmp_path / "r2out.c3d")
     c = raw_c3d(out)
     assert c["data"]["rotations"].shape == (4, 4, 2, 20)
@@ -343,7 +345,9 @@ def test_theia_replaced_rotation_round_trip(theia, tmp_path: Path) -> None:
     path, m = theia
     knee = m.joint_index("l_shank")
     frames = np.array([10, 11, 200])
-    new = Q.multiply(m.quaternions[frames, knee], Q.from_euler([[25.0, -5.0, 3.0]] * 3, "XYZ"))
+    new = Q.multiply(
+        m.quaternions[frames, knee], Q.from_euler("XYZ", [[25.0, -5.0, 3.0]] * 3, degrees=True)
+    )
     changed = m.replace_rotations(frames, np.full(3, knee), new)
     out = write_c3d(changed, tmp_path / "knee.c3d")
     back = read_c3d(out)
@@ -379,7 +383,9 @@ def test_theia_replaced_rotation_round_trip(theia, tmp_path: Path) -> None:
 def test_theia_changed_root_moves_whole_body(theia, tmp_path: Path) -> None:
     _, m = theia
     pelvis = m.joint_index("pelvis")
-    new = Q.multiply(Q.from_euler([[0.0, 0.0, 90.0]], "XYZ"), m.quaternions[[100], pelvis])
+    new = Q.multiply(
+        Q.from_euler("XYZ", [[0.0, 0.0, 90.0]], degrees=True), m.quaternions[[100], pelvis]
+    )
     out = write_c3d(m.replace_rotations([100], [pelvis], new), tmp_path / "root.c3d")
     back = read_c3d(out)
     assert same_rotation(back.quaternions[100], m.quaternions[100]).tolist()[pelvis] > 1.5
@@ -493,7 +499,9 @@ def test_pig_replaced_cell_round_trip(parts: tuple[str, str], tmp_path: Path) ->
     fh = np.flatnonzero(m.valid[:, hip])[[7]]
     frames = np.concatenate([fa, fh])
     joints = np.array([ankle, ankle, hip])
-    new = Q.multiply(m.quaternions[frames, joints], Q.from_euler([[6.0, -4.0, 9.0]] * 3, "YXZ"))
+    new = Q.multiply(
+        m.quaternions[frames, joints], Q.from_euler("YXZ", [[6.0, -4.0, 9.0]] * 3, degrees=True)
+    )
     changed = m.replace_rotations(frames, joints, new)
     out = write_c3d(changed, tmp_path / "fixed.c3d")
     a, b = raw_c3d(path), raw_c3d(out)
@@ -543,7 +551,7 @@ def test_pig_filled_gap_gets_a_residual(tmp_path: Path) -> None:
     m = read_c3d(path)
     knee = m.joint_names.index("LKneeAngles")
     f = int(np.flatnonzero(~m.valid[:, knee])[0])
-    new = Q.from_euler([[40.0, 2.0, -3.0]], "YXZ")
+    new = Q.from_euler("YXZ", [[40.0, 2.0, -3.0]], degrees=True)
     out = write_c3d(m.replace_rotations([f], [knee], new), tmp_path / "f.c3d")
     back = read_c3d(out)
     assert back.valid[f, knee]
@@ -724,7 +732,7 @@ def test_present_cell_keeps_its_residual_word(parts: tuple[str, str], tmp_path: 
     src = tmp_path / "in.c3d"
     src.write_bytes(bytes(data))
     m = read_c3d(src)
-    new = Q.multiply(m.quaternions[[f], hip], Q.from_euler([[0.0, 5.0, 0.0]], "YXZ"))
+    new = Q.multiply(m.quaternions[[f], hip], Q.from_euler("YXZ", [[0.0, 5.0, 0.0]], degrees=True))
     out = write_c3d(m.replace_rotations([f], [hip], new), tmp_path / "out.c3d")
     written = out.read_bytes()
     assert written[at : at + word] == bytes(data[at : at + word])

@@ -150,7 +150,7 @@ def test_history_and_attributes(fitted: RigidMap, train: np.ndarray) -> None:
 
 
 def test_convergence_stops_early_on_easy_data() -> None:
-    centres = quat.from_euler([[0, 0, 0], [40, 0, 0], [0, 40, 0]], "ZXY")
+    centres = quat.from_euler("ZXY", [[0, 0, 0], [40, 0, 0], [0, 40, 0]], degrees=True)
     patterns = np.repeat(centres, 20, axis=0)
     rm = RigidMap(n_nodes=100, max_epochs=40, seed=0).fit(patterns)
     assert rm.converged_ and rm.n_epochs_ < 40

@@ -39,7 +39,7 @@ def synth(n: int = 600, seed: int = 0, path=None, names=NAMES, parents=PARENTS) 
             [np.sin(t + j), np.cos(1.3 * t + j), 0.3 * np.sin(0.7 * t)], axis=-1
         )
         v += np.deg2rad(span) * 0.05 * rng.normal(size=(n, 3))
-        base = Q.from_euler([0.0, 10.0 * j, 0.0], "ZXY")
+        base = Q.from_euler("ZXY", [0.0, 10.0 * j, 0.0], degrees=True)
         q[:, j] = Q.multiply(base, Q.exp_map(v))
     return Motion(list(names), parents, Q.make_continuous(q), 1 / 120, path=path)
 

@@ -18,7 +18,7 @@ def euler_motion(frames: int = 50, seed: int = 0) -> Motion:
     )  # (F, 9), drifting past 360°
     angles[:, [1, 4, 7]] = np.clip(angles[:, [1, 4, 7]], -80, 80)
     cols = np.arange(9).reshape(3, 3)
-    quats = Q.make_continuous(Q.from_euler(angles.reshape(frames, 3, 3), "ZXY"))
+    quats = Q.make_continuous(Q.from_euler("ZXY", angles.reshape(frames, 3, 3), degrees=True))
     return Motion(
         joint_names=["hip", "knee", "ankle"],
         parents=[-1, 0, 1],
@@ -65,7 +65,7 @@ def test_replace_rotations_keeps_unwrapped_angles_and_marks_cells():
     # nearest triple: a 2.9° change moves angles by a few degrees, never by ±180 or 360
     assert np.abs(new_angles - old_angles).max() < 5.0
     np.testing.assert_array_less(1e-12, np.abs(new_angles - old_angles).max())
-    back = Q.from_euler(new_angles, "ZXY")
+    back = Q.from_euler("ZXY", new_angles, degrees=True)
     assert np.all(Q.angle(back, new) < 1e-9)
     # everything else is bitwise the same
     mask = np.ones_like(m.values, dtype=bool)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import itertools
 import re
+import warnings
+import zlib
 
 import numpy as np
 import pytest
@@ -87,33 +89,71 @@ def test_log_map_at_base_is_relative_rotation(qs):
     assert same_rotation(Q.exp_map(v, base), qs)
 
 
-@pytest.mark.parametrize("order", ORDERS)
-def test_from_euler_matches_scipy_every_order(order):
-    angles = np.random.default_rng(hash(order) % 2**32).uniform(-400, 400, (300, 3))
-    expected = Rotation.from_euler(order, angles, degrees=True).as_quat(scalar_first=True)
-    assert same_rotation(Q.from_euler(angles, order), expected)
-    back = Q.from_euler(Q.as_euler(expected, order), order)
-    assert same_rotation(back, expected)
+@pytest.mark.parametrize("degrees", [False, True])
+@pytest.mark.parametrize("seq", ORDERS)
+def test_euler_conversions_match_scipy(seq, degrees):
+    half_turn = 180.0 if degrees else np.pi
+    rng = np.random.default_rng(zlib.crc32(f"{seq}{degrees}".encode()))
+    angles = rng.uniform(-2.2 * half_turn, 2.2 * half_turn, (300, 3))  # past ±360°
+    expected = Rotation.from_euler(seq, angles, degrees=degrees)
+    q = Q.from_euler(seq, angles, degrees=degrees)
+    assert q.shape == (300, 4)
+    assert same_rotation(q, expected.as_quat(scalar_first=True))
+    e = Q.as_euler(q, seq, degrees=degrees)
+    np.testing.assert_allclose(e, rot(q).as_euler(seq, degrees=degrees), rtol=0, atol=1e-12)
+    assert same_rotation(Q.from_euler(seq, e, degrees=degrees), q)
+    # leading axes are kept
+    assert Q.from_euler(seq, angles.reshape(3, 100, 3), degrees=degrees).shape == (3, 100, 4)
+    assert Q.as_euler(q.reshape(3, 100, 4), seq, degrees=degrees).shape == (3, 100, 3)
 
 
-@pytest.mark.parametrize("order", ORDERS)
-def test_euler_nearest_reproduces_unwrapped_reference(order):
+def test_euler_angles_are_radians_unless_degrees():
+    quarter_z = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # 90° about z
+    np.testing.assert_allclose(Q.from_euler("ZXY", [np.pi / 2, 0.0, 0.0]), quarter_z, atol=1e-15)
+    np.testing.assert_allclose(
+        Q.from_euler("ZXY", [90.0, 0.0, 0.0], degrees=True), quarter_z, atol=1e-15
+    )
+    np.testing.assert_allclose(Q.as_euler(quarter_z, "ZXY"), [np.pi / 2, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(
+        Q.as_euler(quarter_z, "ZXY", degrees=True), [90.0, 0.0, 0.0], atol=1e-13
+    )
+
+
+def test_as_euler_at_gimbal_lock_is_exact_and_silent():
+    angles = np.array([[30.0, 90.0, 20.0], [-40.0, -90.0, 10.0]])  # Tait–Bryan middle at ±90°
+    q = Q.from_euler("ZXY", angles, degrees=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        e = Q.as_euler(q, "ZXY", degrees=True)
+    assert same_rotation(Q.from_euler("ZXY", e, degrees=True), q)
+
+
+@pytest.mark.parametrize("degrees", [False, True])
+@pytest.mark.parametrize("seq", ORDERS)
+def test_euler_nearest_reproduces_unwrapped_reference(seq, degrees):
     rng = np.random.default_rng(7)
     angles = rng.uniform(-500, 500, (300, 3))
-    if order[0] == order[2]:
+    if seq[0] == seq[2]:
         angles[:, 1] = rng.uniform(5, 175, 300)  # away from the proper-Euler singularity
     else:
         angles[:, 1] = rng.uniform(-85, 85, 300)  # away from gimbal lock
     moved = angles + rng.normal(0, 3, angles.shape)
-    got = Q.euler_nearest(Q.from_euler(moved, order), order, angles)
-    np.testing.assert_allclose(got, moved, atol=1e-8)
+    if not degrees:
+        angles, moved = np.radians(angles), np.radians(moved)
+    q = Q.from_euler(seq, moved, degrees=degrees)
+    got = Q.euler_nearest(q, seq, angles, degrees=degrees)
+    np.testing.assert_allclose(got, moved, atol=1e-8 if degrees else 1e-10)
 
 
-def test_euler_order_validation():
-    with pytest.raises(ValueError, match="intrinsic Euler order"):
-        Q.from_euler(np.zeros(3), "xyz")
-    with pytest.raises(ValueError, match="intrinsic Euler order"):
-        Q.from_euler(np.zeros(3), "XXY")
+def test_euler_sequence_and_shape_validation():
+    assert [Q.check_seq(seq) for seq in ORDERS] == ORDERS
+    for bad in ("xyz", "XXY", "XY", "XYZX", "XYW"):
+        with pytest.raises(ValueError, match=f"intrinsic Euler order .*got '{bad}'"):
+            Q.from_euler(bad, np.zeros(3))
+        with pytest.raises(ValueError, match="intrinsic Euler order"):
+            Q.as_euler(Q.identity(), bad)
+    with pytest.raises(ValueError, match=r"`angles` to have shape \(\.\.\., 3\), got \(2, 4\)"):
+        Q.from_euler("ZXY", np.zeros((2, 4)))
 
 
 def test_rotation_roundtrip(qs):

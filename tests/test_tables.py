@@ -161,7 +161,7 @@ def test_wide_table_joint_names_with_underscores_and_extra_columns(tmp_path):
 def test_changed_euler_cell_gets_nearest_triple_and_only_its_row_changes(tmp_path):
     src = write_text(tmp_path, "e.csv", LONG_EULER)
     m = read_table(src)
-    target = Q.from_euler([203.0, 12.0, -19.0], "ZXY")  # angle about Z beyond 180
+    target = Q.from_euler("ZXY", [203.0, 12.0, -19.0], degrees=True)  # angle about Z beyond 180
     m2 = m.replace_rotations([1], [0], target[None])
     out = write_table(m2, tmp_path / "o.csv")
     a, b = src.read_text().splitlines(), out.read_text().splitlines()
@@ -175,7 +175,7 @@ def test_changed_euler_cell_gets_nearest_triple_and_only_its_row_changes(tmp_pat
 
 def test_changed_gap_cell_in_long_table_appends_a_row(tmp_path):
     m = read_table(write_text(tmp_path, "t.csv", LONG_QUAT))
-    q = Q.from_euler([10.0, 20.0, 30.0], "XYZ")
+    q = Q.from_euler("XYZ", [10.0, 20.0, 30.0], degrees=True)
     m2 = dataclasses_replace_valid(m, 2, 1)
     m2 = m2.replace_rotations([2], [1], q[None])
     out = write_table(m2, tmp_path / "o.csv")
@@ -403,7 +403,7 @@ def test_xsens_quaternions_and_changed_frames(tmp_path, name):
     q = df[["Quat_W", "Quat_X", "Quat_Y", "Quat_Z"]].to_numpy()
     assert same_rotation(m.quaternions[:, 0], q / np.linalg.norm(q, axis=1, keepdims=True), 1e-15)
     assert np.all(np.sum(m.quaternions[1:, 0] * m.quaternions[:-1, 0], axis=1) > 0)
-    new = Q.from_euler(np.array([[10.0, 20.0, 30.0], [0.0, 0.0, 90.0]]), "XYZ")
+    new = Q.from_euler("XYZ", np.array([[10.0, 20.0, 30.0], [0.0, 0.0, 90.0]]), degrees=True)
     m2 = m.replace_rotations([5, 100], [0, 0], new)
     out = write_table(m2, tmp_path / name)
     a, b = src.read_text().splitlines(), out.read_text().splitlines()
@@ -466,9 +466,12 @@ def test_mot_changed_joints_rewrite_only_their_coordinates(tmp_path):
     src = shared_file("tables", MOTS[1])
     m = read_mot(src)
     jh, jk, ja = (m.joint_names.index(n) for n in ("hip_l", "knee_r", "ankle_r"))
-    hip = Q.multiply(m.quaternions[10, jh], Q.from_euler([5.0, -3.0, 2.0], "XYZ"))
+    hip = Q.multiply(m.quaternions[10, jh], Q.from_euler("XYZ", [5.0, -3.0, 2.0], degrees=True))
     # knee target with an off-axis part: written as its twist about Z (the projection)
-    knee = Q.multiply(Q.from_euler([0.0, 0.0, -40.0], "XYZ"), Q.from_euler([4.0, 0.0, 0.0], "XYZ"))
+    knee = Q.multiply(
+        Q.from_euler("XYZ", [0.0, 0.0, -40.0], degrees=True),
+        Q.from_euler("XYZ", [4.0, 0.0, 0.0], degrees=True),
+    )
     m2 = m.replace_rotations(
         [10, 10, 20], [jh, jk, ja], np.stack([hip, knee, m.quaternions[20, ja]])
     )

@@ -1019,7 +1019,7 @@ def _write_fresh(motion: Motion, f: Any, precision: int | None) -> None:
                 cols.append(np.zeros((nf, 3)))
                 col += 3
             chans += [f"{a}rotation" for a in order]
-            cols.append(Q.as_euler(motion.quaternions[:, j], order))
+            cols.append(Q.as_euler(motion.quaternions[:, j], order, degrees=True))
             col += 3
             channels.append(tuple(chans))
         values = np.concatenate(cols, axis=1) if cols else np.zeros((nf, 0))

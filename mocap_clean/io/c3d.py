@@ -27,7 +27,7 @@ Two kinds of C3D carry joint rotations:
     sequence XYZ). ``orders={"LAnkleAngles": "YZX"}`` overrides the sequence of a joint;
     ``orders={"LAnkleAngles": ("YZX", "YXZ")}`` gives the sequence and the stored axes.
 
-    The quaternion is ``from_euler(sequence, angles)`` of the stored values taken in sequence order,
+    The quaternion is ``from_euler(sequence, angles, degrees=True)`` of the stored values taken in sequence order,
     **as stored, with no sign change**. Plug-in-Gait reports angles with anatomical signs, so that a
     positive value means the same motion on both sides: for left-side joints the second and third
     components (about X and Z) have the opposite sense to the right side, and some first components
@@ -631,7 +631,7 @@ def _read_angles(
         e = values[:, cols[js]]  # (F, len(js), 3) in sequence order
         ok = valid[:, js]
         qs = np.full((*e.shape[:2], 4), np.nan)
-        qs[ok] = Q.from_euler(e[ok], seq)
+        qs[ok] = Q.from_euler(seq, e[ok], degrees=True)
         quats[:, js] = qs
     quats = Q.make_continuous(quats, axis=0)
     rate = _rate(_param(c, "POINT", "RATE", [np.nan]))

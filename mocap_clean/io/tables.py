@@ -556,7 +556,7 @@ def _wide_split(col: str) -> tuple[str, str] | None:
 
 def _check_order(order: Any, joint: str, path: Path) -> str:
     try:
-        o = Q._check_order(str(order).strip())
+        o = Q.check_seq(str(order).strip())
     except ValueError as exc:
         raise ConfigError(f"joint {joint!r}: {exc}", file=path) from None
     if len(set(o)) != 3:
@@ -772,7 +772,7 @@ def _long_motion(grid, *, order, frame_rate, parents) -> Motion:
             block = values.reshape(n_frames, n_j, 3)[:, js]
             m = ok[:, js]
             qq = np.full((*block.shape[:2], 4), np.nan)
-            qq[m] = Q.from_euler(block[m], o)
+            qq[m] = Q.from_euler(o, block[m], degrees=True)
             quats[:, js] = qq
 
     times = None
@@ -898,7 +898,7 @@ def _wide_motion(grid, *, order, frame_rate, parents) -> Motion:
             rotation_columns[j] = np.arange(3 * j, 3 * j + 3)
             values[:, 3 * j : 3 * j + 3] = ang
             ok = np.isfinite(ang).all(axis=1)
-            quats[ok, j] = Q.from_euler(ang[ok], o)
+            quats[ok, j] = Q.from_euler(o, ang[ok], degrees=True)
             cell_cols.append(np.asarray(seq))
     ft = _frame_time(grid.numeric(cols["time"]) if "time" in cols else None, frame_rate)
     raw = {
@@ -1133,7 +1133,7 @@ def _coordinates_of(
         # Twist about the axis: the nearest rotation about it (maximises |<q, twist>|).
         theta = np.rad2deg(2.0 * np.arctan2(q[:, 1:] @ axes[0], q[:, 0]))[:, None]
         return theta + 360.0 * np.round((ref - theta) / 360.0)
-    return Q.euler_nearest(q, order, ref * signs) * signs
+    return Q.euler_nearest(q, order, ref * signs, degrees=True) * signs
 
 
 def write_mot(
@@ -1197,7 +1197,9 @@ def _apply_changes(grid: _TextGrid | _FrameGrid, motion: Motion, precision: int 
                 new = motion.values[fr][:, motion.rotation_columns[j]]
             else:
                 ref = np.stack([_column_at(grid, c, rows) for c in ccols], axis=1)
-                new = Q.euler_nearest(q, motion.rotation_orders[j], np.nan_to_num(ref))
+                new = Q.euler_nearest(
+                    q, motion.rotation_orders[j], np.nan_to_num(ref), degrees=True
+                )
         for k, c in enumerate(ccols.tolist()):
             grid.set_numbers(rows, c, new[:, k], precision)
 
@@ -1342,7 +1344,7 @@ def _euler_angles(motion: Motion, j: int, target: Path) -> NDArray[np.float64]:
     else:
         seq = np.full((motion.n_frames, 3), np.nan)
         ok = motion.valid[:, j]
-        seq[ok] = Q.as_euler(motion.quaternions[ok, j], order)
+        seq[ok] = Q.as_euler(motion.quaternions[ok, j], order, degrees=True)
     seq = np.where(motion.valid[:, j, None], seq, np.nan)
     out = np.empty_like(seq)
     for k, a in enumerate(order):
