@@ -1,8 +1,10 @@
-"""Tests of rigidmap.boundary: the local-hull validity test and correction (the default mode)."""
+"""Tests of rigidmap.boundary: the local-hull validity test and correction (the local method)."""
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import json
 
 import numpy as np
 import pytest
@@ -10,7 +12,9 @@ from scipy.optimize import nnls
 
 from rigidmap import limits
 from rigidmap import quaternion as quat
-from rigidmap.boundary import LocalBoundary, _pool_knn, min_norm_point
+from rigidmap.boundary import BoundaryTuning, LocalBoundary, landing, min_norm_point, pools, search
+from rigidmap.boundary import surface as surface_mod
+from rigidmap.exceptions import NotFittedError
 
 AXIS = (0.0, 0.0, 1.0)
 
@@ -122,10 +126,11 @@ def test_sign_does_not_matter(cone):
 def test_fast_path_agrees_with_hull_test(cone):
     _, _, test, lb = cone
     x = test.quaternions
-    i, d1 = lb._index.query(x, k=1)
+    region = lb._region()
+    i, d1 = region.exemplars.index.query(x, k=1)
     fast = d1 <= lb.radius_[i]
     assert fast.sum() > 200
-    d_hull, _ = lb._hull(x[fast])
+    d_hull = region.hull(x[fast])[0]
     assert np.mean(d_hull <= lb.epsilon_) >= 0.995
 
 
@@ -147,7 +152,7 @@ def test_valid_inputs_bitwise_unchanged(cone, corrected):
     x = test.quaternions
     res = corrected
     np.testing.assert_array_equal(res.quaternions[res.valid], x[res.valid])
-    assert np.all(res.correction_deg[res.valid] == 0.0)
+    assert np.all(res.correction[res.valid] == 0.0)
     assert np.all(res.halvings[res.valid] == 0)
     same = np.all(res.quaternions == x, axis=1)
     assert same[test.valid].mean() >= 0.98
@@ -174,9 +179,7 @@ def test_corrections_pass_and_lie_near_the_ideal(cone, corrected):
     assert np.all(_swing_deg(out) < 60.0 + 6.0)
     # corrected rows keep the sign of their input
     assert np.all(np.sum(out * x[bad], axis=1) > 0.0)
-    np.testing.assert_allclose(
-        res.correction_deg[bad], np.degrees(quat.angle(x[bad], out)), atol=1e-9
-    )
+    np.testing.assert_allclose(res.correction[bad], quat.angle(x[bad], out), atol=np.radians(1e-9))
 
 
 def test_zero_halvings_returns_a_passing_target(cone):
@@ -299,8 +302,10 @@ def test_errors(cone):
         lb.is_valid(np.zeros((10, 3)))
     with pytest.raises(ValueError):
         lb.is_valid(np.full((2, 4), np.nan))
-    with pytest.raises(ValueError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         LocalBoundary().is_valid(np.array([[1.0, 0, 0, 0]]))
+    with pytest.raises(NotFittedError, match="This LocalBoundary is not fitted"):
+        LocalBoundary().to_arrays()
     with pytest.raises(ValueError, match="at least 2"):
         LocalBoundary().fit(np.array([[1.0, 0, 0, 0]]))
     with pytest.raises(ValueError, match="`k`"):
@@ -329,25 +334,22 @@ def test_epsilon_floor_for_a_joint_that_barely_moves():
 def test_grid_and_pool_paths_match_the_tree(cone):
     _, _, test, lb = cone
     x = np.concatenate([test.quaternions, -test.quaternions[:500]])
-    i1, a1 = lb._nearest1(x)
-    i2, a2 = lb._index.query(x, k=1)
+    region = lb._region()
+    i1, a1 = region.exemplars.nearest1(x)
+    i2, a2 = region.exemplars.index.query(x, k=1)
     np.testing.assert_array_equal(i1, i2)
     np.testing.assert_allclose(a1, a2, atol=1e-12)
-    eps_s = lb.surface_epsilon_
-    lb.surface_epsilon_ = None  # the hull distances themselves, without the surface test
-    try:
-        _, d = lb._test(x)
-    finally:
-        lb.surface_epsilon_ = eps_s
+    # The hull distances themselves, without the surface test.
+    _, d = dataclasses.replace(region, surface_epsilon=None).test(x)
     hull_rows = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.cover_) & (a2 > lb.epsilon_)
     assert hull_rows.sum() > 100
-    d_tree, _ = lb._hull(x[hull_rows])
+    d_tree = region.hull(x[hull_rows])[0]
     np.testing.assert_array_equal(d[hull_rows], d_tree)
     # Within ε of the nearest exemplar: reported as that angle, an upper bound of the hull distance.
     close = (a2 > lb.radius_[i2] + 1e-12) & (a2 <= lb.epsilon_)
     assert close.sum() > 20
     np.testing.assert_allclose(d[close], a2[close], atol=1e-12)
-    assert np.all(lb._hull(x[close])[0] <= d[close] + 1e-12)
+    assert np.all(region.hull(x[close])[0] <= d[close] + 1e-12)
 
 
 # ------------------------------------------------------------------------------------ surface test
@@ -423,7 +425,8 @@ def test_surface_path_off_for_a_thin_slab():
     noisy = quat.multiply(hinge, quat.exp_map(rng.normal(scale=np.radians(1.0), size=(3000, 3))))
     lb = LocalBoundary().fit(noisy)
     probe = quat.multiply(hinge[:500], quat.from_euler("XYZ", [[0, 6, 0]] * 500, degrees=True))
-    s = lb._surface(probe)
+    region = lb._region()
+    s = surface_mod.signed_distances(region.exemplars, probe, region.k)
     assert np.mean(np.isnan(s)) > 0.9
     assert not lb.is_valid(probe).any()
 
@@ -453,19 +456,22 @@ def test_version_1_arrays_load_as_the_hull_test(cone90):
 def test_pooled_surface_neighbours_match_the_tree(cone90):
     _, _, test, lb = cone90
     x = np.concatenate([test.quaternions, -test.quaternions[:300]])
-    i, _ = lb._nearest1(x)
-    np.testing.assert_array_equal(lb._surface(x, i), lb._surface(x))
+    region = lb._region()
+    i, _ = region.exemplars.nearest1(x)
+    np.testing.assert_array_equal(
+        surface_mod.signed_distances(region.exemplars, x, region.k, i),
+        surface_mod.signed_distances(region.exemplars, x, region.k),
+    )
 
 
 def test_leave_out_block_is_capped_for_a_short_take():
     # 1.5 s at 100 Hz: a ±0.5 s block would hold two thirds of the take.
-    from rigidmap.boundary import LEAVE_OUT_MAX_SHARE
-
+    max_share = BoundaryTuning().leave_out_max_share
     q = _take(150, 100.0, seed=3)
     times = np.arange(150) / 100.0
     lb = LocalBoundary(n_calibration=150, leave_out_s=0.5).fit(q, times=times)
     half = lb.calibration_["leave_out_s_min"]
-    assert half == pytest.approx(0.5 * LEAVE_OUT_MAX_SHARE * times[-1])
+    assert half == pytest.approx(0.5 * max_share * times[-1])
     assert lb.calibration_["leave_out_block_max"] <= round(2 * half * 100) + 1
     # A long take keeps the full ±0.5 s.
     q2 = _take(2400, 120.0, seed=7)
@@ -477,24 +483,26 @@ def test_leave_out_block_is_capped_for_a_short_take():
 
 
 def _tree_path(lb: LocalBoundary, surface: bool = True) -> LocalBoundary:
-    """A copy of ``lb`` whose correction takes the straightforward path: every shell patch and
-    (nearly) every neighbour set from the KD-trees, every search margin recomputed."""
+    """A copy of ``lb`` whose neighbour sets come (nearly) all from the KD-tree: pools of exactly
+    k, so a query is certified only when its own k nearest are its exemplar's."""
     ref = LocalBoundary.from_arrays(lb.to_arrays())
     if not surface:
         ref.surface_epsilon_ = None
-    index = ref._check_fitted()
-    k = min(ref.k, len(index))
-    idx, ang = index.query(ref.exemplars_, k=k)
-    # Pools of exactly k: a query is certified only when its own k nearest are its exemplar's.
-    ref._pools = (np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(ang[:, -1]))
-    # Shell patches from the tree on every call, never from a pool.
-    ref._plane_target = lambda x, b, offset=None, pool=None, rows=None: LocalBoundary._plane_target(
-        ref, x, b, offset
-    )
-    ref._margin_search = lambda x, t, s, d_x=None, d_target=None, f=LocalBoundary._margin_search: f(
-        ref, x, t, s
-    )
-    return ref
+    return ref.set_params(tuning=dataclasses.replace(ref.tuning, neighbour_pool=ref.k))
+
+
+def _straightforward(patch: pytest.MonkeyPatch) -> None:
+    """Every shell patch of the correction from the KD-tree, every search margin recomputed."""
+    plane, margin = surface_mod.plane_target, search.margin_search
+
+    def plane_from_tree(region, x, b, offset=None, pool=None, rows=None):
+        return plane(region, x, b, offset)
+
+    def margin_recomputed(region, x, target, max_steps, d_x=None, d_target=None):
+        return margin(region, x, target, max_steps)
+
+    patch.setattr(landing, "plane_target", plane_from_tree)
+    patch.setattr(landing, "margin_search", margin_recomputed)
 
 
 def _assert_same_correction(a, b):
@@ -506,7 +514,7 @@ def _assert_same_correction(a, b):
 
 
 @pytest.mark.parametrize("surface", [True, False])
-def test_pooled_correction_equals_the_tree_path(cone90, surface):
+def test_pooled_correction_equals_the_tree_path(cone90, surface, monkeypatch):
     # The speed-ups (pooled shell patches re-centred on a miss, wide int32 neighbour pools, the
     # margin search reusing known distances) must not move a single bit of the correction: the
     # regula falsi searches amplify even rounding-level changes of their targets to the search
@@ -517,31 +525,104 @@ def test_pooled_correction_equals_the_tree_path(cone90, surface):
         fast.surface_epsilon_ = None
     x = np.concatenate([test.quaternions[~test.valid][:500], test.quaternions[test.valid][:100]])
     got = fast.correct(x)
-    ref = _tree_path(lb, surface).correct(x)
+    with monkeypatch.context() as patch:
+        _straightforward(patch)
+        ref = _tree_path(lb, surface).correct(x)
     assert (~got.valid).sum() > 400 and got.halvings.sum() > 0
     _assert_same_correction(got, ref)
-    assert fast._pools[0].dtype == np.int32
+    assert fast._region().exemplars.neighbour_pools(fast.k).members.dtype == np.int32
 
 
 def test_shell_pool_patches_equal_the_tree(cone90):
     _, _, test, lb = cone90
     x = test.quaternions[~test.valid][:400]
-    b = np.ascontiguousarray(lb._hull_target(x))
-    tree = lb._shell_patches(b, None, None)
+    region = lb._region()
+    ex = region.exemplars
+    b = np.ascontiguousarray(landing.hull_target(region, x))
+    tree = ex.shell_patches(b)
     # Pools centred away from b: some rows are certified from the pool, the rest go to the tree.
     far = quat.slerp(b, x, 0.5)
-    pool = lb._shell_pool(far)
+    pool = ex.shell_pool(far)
     rows = np.arange(b.shape[0])
-    m = lb._patch_size()
-    got, ok = np.empty((b.shape[0], m), dtype=np.int64), np.empty(b.shape[0], dtype=bool)
-    _, pts = lb._shell_index()
-    _pool_knn(b, rows, pool[0], pool[1], pool[2], pts, m, got, ok)
+    got, ok = pools.pooled_knn(b, rows, pool, ex.shell().points, ex.patch_size())
     assert 0 < ok.sum() < b.shape[0]
     np.testing.assert_array_equal(got[ok], tree[ok])
-    np.testing.assert_array_equal(lb._shell_patches(b, pool, rows), tree)
+    np.testing.assert_array_equal(ex.shell_patches(b, pool, rows), tree)
     # The pooled plane target is the straightforward one, bitwise.
     for off in (None, 0.5 * lb.epsilon_):
         np.testing.assert_array_equal(
-            lb._plane_target(x, b, off, pool=lb._shell_pool(far), rows=rows),
-            lb._plane_target(x, b, off),  # patches from the tree
+            surface_mod.plane_target(region, x, b, off, pool=ex.shell_pool(far), rows=rows),
+            surface_mod.plane_target(region, x, b, off),  # patches from the tree
         )
+
+
+# ------------------------------------------------------------------------- parameters and tuning
+
+
+def test_params_round_trip_and_validate():
+    lb = LocalBoundary(k=16, refine=2, seed=3)
+    params = lb.get_params()
+    assert params["k"] == 16 and params["tuning"] == BoundaryTuning()
+    clone = LocalBoundary(**params)
+    assert clone.get_params() == params
+    assert lb.set_params(quantile=0.99) is lb and lb.quantile == 0.99
+    with pytest.raises(ValueError, match="`k`"):
+        lb.set_params(k=0)
+    assert lb.k == 16  # a rejected value leaves the estimator as it was
+    with pytest.raises(ValueError, match="Invalid parameters"):
+        lb.set_params(depth=3)
+    with pytest.raises(ValueError, match="BoundaryTuning"):
+        LocalBoundary(tuning={"pool": 64})
+
+
+def test_tuning_is_recorded_and_saved(cone):
+    _, train, test, lb = cone
+    assert lb.calibration_["tuning"] == dataclasses.asdict(BoundaryTuning())
+    tuning = dataclasses.replace(BoundaryTuning(), cover_factor=2.0, pool=64)
+    wide = LocalBoundary(seed=0, n_calibration=500, tuning=tuning).fit(train)
+    assert wide.calibration_["tuning"]["cover_factor"] == 2.0
+    back = LocalBoundary.from_arrays(wide.to_arrays())
+    assert back.tuning == tuning
+    x = test.quaternions[:300]
+    np.testing.assert_array_equal(back.correct(x).quaternions, wide.correct(x).quaternions)
+    # Arrays written before the tuning was recorded read as the defaults.
+    arrays = lb.to_arrays()
+    record = json.loads(str(arrays["calibration"]))
+    del record["tuning"]
+    arrays["calibration"] = np.array(json.dumps(record))
+    assert LocalBoundary.from_arrays(arrays).tuning == BoundaryTuning()
+
+
+@pytest.mark.parametrize("clamp", [0.02, 0.05])
+def test_illinois_finds_the_sign_change(clamp):
+    # Margins > 0 (failing) below each row's root, ≤ 0 (passing) from it on.
+    root = np.array([0.05, 0.3, 0.5, 0.97])
+
+    def margins(rows, t):
+        return np.tanh(4.0 * (root[rows] - t)), None
+
+    hi, steps, failed = search.illinois(
+        margins,
+        np.tanh(4.0 * root),
+        np.tanh(4.0 * (root - 1.0)),
+        np.ones(4),
+        max_steps=40,
+        tolerance=1e-9,
+        clamp=clamp,
+        floor=0.0,
+    )
+    assert not failed.any()
+    assert np.all(hi >= root) and np.all(hi - root < 1e-9)
+    assert steps.max() < 20
+
+
+def test_illinois_flags_rows_it_cannot_evaluate():
+    def margins(rows, t):
+        return 0.5 - t, rows != 1
+
+    hi, steps, failed = search.illinois(
+        margins, np.full(3, 0.5), np.full(3, -0.5), np.ones(3),
+        max_steps=30, tolerance=1e-9, clamp=0.05, floor=0.0,
+    )  # fmt: skip
+    np.testing.assert_array_equal(failed, [False, True, False])
+    assert steps[1] == 1 and hi[1] == 1.0
