@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rigidmap import quaternion as quat
 from rigidmap.correction import CorrectionResult
-from rigidmap.metrics import NearestIndex
+from rigidmap.neighbours import NearestIndex
 
 __all__ = ["NearestFrameBaseline"]
 
