@@ -166,10 +166,11 @@ def synthetic_digest() -> dict[str, str]:
         "cone90": limits.SwingCone(axis=(0, 0, 1), range_deg=90),
         "cone30": limits.SwingCone(axis=(0, 0, 1), range_deg=30),
     }
-    makers = {"paper": lambda: rigidmap.RigidMap(method="paper", seed=0)}
-    if hasattr(rigidmap, "default_estimator"):
+    if hasattr(rigidmap, "default_estimator"):  # RigidMap() is the paper's method
+        makers = {"paper": lambda: rigidmap.RigidMap(seed=0)}
         makers["default"] = lambda: rigidmap.default_estimator(seed=0)
     else:
+        makers = {"paper": lambda: rigidmap.RigidMap(method="paper", seed=0)}
         makers["default"] = lambda: rigidmap.RigidMap(seed=0)
     out = {}
     for rname, region in regions.items():

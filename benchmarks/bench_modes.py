@@ -1,17 +1,17 @@
-"""Cleanup throughput of the default mode against the paper's mode, side by side (issue 5).
+"""Cleanup throughput of the local method against the paper's method, side by side.
 
-For each real pair of ``lab/evaluation.py`` (``REAL_PAIRS``): train one default-mode
-model set (the paper-mode set is the same maps without their local boundary,
-``evaluation._paper_models``), build a long test take by repeating the pair's BVH test take's
+For each real pair of ``lab/evaluation.py`` (``REAL_PAIRS``): train one local-method
+model set (the paper's set is the same maps without their local boundary,
+``evaluation.paper_models``), build a long test take by repeating the pair's BVH test take's
 MOTION block ``--repeats`` times (in a temporary folder; the Theia C3D half is used as it is),
 inject the evaluation's
 corruptions (``evaluation.corrupt``, ~2 % of cells), then time :func:`mocap_clean.clean` on it
 for each mode, alternating the modes within each run, as medians over ``--runs`` runs:
 
-- ``paper+t`` / ``default+t``: with temporal evidence (the default cleanup);
-- ``paper`` / ``default``: the map's test and correction alone (every failing cell corrected).
+- ``paper+t`` / ``local+t``: with temporal evidence (the default cleanup);
+- ``paper`` / ``local``: the map's test and correction alone (every failing cell corrected).
 
-It prints cells per second and the ratio default / paper (time), and splits the default cleanup's
+It prints cells per second and the ratio local / paper (time), and splits the local cleanup's
 time into its validity test and the rest.
 
 Usage::
@@ -49,7 +49,7 @@ def _load(name: str) -> Any:
 ev = importlib.import_module("lab.evaluation")
 bp = _load("bench_pipeline")
 
-MODES = ("paper+t", "default+t", "paper", "default")
+MODES = ("paper+t", "local+t", "paper", "local")
 
 
 def run_pair(
@@ -68,12 +68,10 @@ def run_pair(
     else:  # Theia: the second half of the take as it is (a C3D take is not repeated)
         train, test, aliases = ev.load_pair(name, DATA)
         n_frames = test.n_frames
-    models = {
-        "default": ModelSet.train(train, method="default", n_jobs=2, seed=seed, **ev.REAL_MAP)
-    }
-    models["paper"] = ev._paper_models(models["default"])
-    names = models["default"].check(test, aliases=aliases)
-    cols = models["default"].joint_indices(test, names, aliases=aliases)
+    models = {"local": ModelSet.train(train, method="local", n_jobs=2, seed=seed, **ev.REAL_MAP)}
+    models["paper"] = ev.paper_models(models["local"])
+    names = models["local"].check(test, aliases=aliases)
+    cols = models["local"].joint_indices(test, names, aliases=aliases)
     fr, jo, cq = ev.corrupt(test, cols, seed)
     bad = test.replace_rotations(fr, jo, cq)
     cells = int(test.valid[:, cols].sum())
@@ -92,13 +90,13 @@ def run_pair(
         for mode in order:
             times[mode].append(once(mode))
     med = {m: statistics.median(v) for m, v in times.items()}
-    # The default cleanup's validity test alone (every modelled joint, aligned as clean does it).
+    # The local cleanup's validity test alone (every modelled joint, aligned as clean does it).
     test_s = []
     for _ in range(runs):
         t0 = time.perf_counter()
         for nm, c in zip(names, cols, strict=True):
             x = bad.quaternions[:, c][bad.valid[:, c]]
-            models["default"].models[nm].map.boundary_.test(x)
+            models["local"].models[nm].map.boundary_.test(x)
         test_s.append(time.perf_counter() - t0)
     return {
         "pair": name,
@@ -106,9 +104,9 @@ def run_pair(
         "cells": cells,
         "seconds": med,
         "cells_per_s": {m: cells / s for m, s in med.items()},
-        "ratio_t": med["default+t"] / med["paper+t"],
-        "ratio": med["default"] / med["paper"] if "paper" in med and "default" in med else None,
-        "default_test_s": statistics.median(test_s),
+        "ratio_t": med["local+t"] / med["paper+t"],
+        "ratio": med["local"] / med["paper"] if "paper" in med and "local" in med else None,
+        "local_test_s": statistics.median(test_s),
         "runs": runs,
     }
 
@@ -118,25 +116,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", default="cmu,games105,theia")
     ap.add_argument("--repeats", type=int, default=20, help="copies of the test take's frames")
     ap.add_argument("--runs", type=int, default=5, help="runs per mode (median)")
-    ap.add_argument(
-        "--modes", default=",".join(MODES), help="which of paper+t,default+t,paper,default"
-    )
+    ap.add_argument("--modes", default=",".join(MODES), help="which of paper+t,local+t,paper,local")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     rows = []
     for pair in args.pairs.split(","):
         modes = tuple(args.modes.split(","))
-        if not {"paper+t", "default+t"} <= set(modes):
-            ap.error("--modes must include paper+t and default+t")
+        if not {"paper+t", "local+t"} <= set(modes):
+            ap.error("--modes must include paper+t and local+t")
         row = run_pair(pair, args.repeats, args.runs, modes)
         rows.append(row)
         s = row["seconds"]
         print(
             f"{pair:9s} {row['frames']:>7,} frames {row['cells']:>9,} cells | "
             + " ".join(f"{m} {s[m]:.3f}s" for m in s)
-            + f" | default/paper: +t {row['ratio_t']:.2f}x"
+            + f" | local/paper: +t {row['ratio_t']:.2f}x"
             + (f", alone {row['ratio']:.2f}x" if row["ratio"] is not None else "")
-            + f" | default test {row['default_test_s']:.3f}s",
+            + f" | local test {row['local_test_s']:.3f}s",
             flush=True,
         )
     if args.json:

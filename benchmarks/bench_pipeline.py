@@ -10,7 +10,7 @@ trains a model on cmu_01_01 itself, then times, as medians over ``--runs`` runs:
 - ``clean``: :func:`mocap_clean.clean` alone (test + correction + table);
 - ``read + clean + write``: the whole job for one file, as ``mocap-clean clean`` does it per task.
 
-Targets (issue 4): detection ≥ 1,000,000 joint-frames/s; the whole clean within 3× of read + write.
+Targets: detection ≥ 1,000,000 joint-frames/s; the whole clean within 3× of read + write.
 
 Run from the project root::
 
@@ -141,12 +141,12 @@ def main(argv: list[str] | None = None) -> int:
             return invalid
 
         t_detect, invalid = median_time(detect, args.runs)
-        t_clean, (_, table) = median_time(lambda: clean(motion, models), args.runs)
+        t_clean, result = median_time(lambda: clean(motion, models), args.runs)
+        table = result.frames
 
         def whole() -> None:
             m = read_motion(big)
-            cleaned, _ = clean(m, models)
-            write_motion(cleaned, out, overwrite=True)
+            write_motion(clean(m, models).motion, out, overwrite=True)
 
         t_whole, _ = median_time(whole, args.runs)
 

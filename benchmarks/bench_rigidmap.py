@@ -7,7 +7,7 @@ Run::
 
 MiniSom is only a benchmark dependency (``pip install minisom``, extra ``bench``). It trains a
 25×25 SOM on the same patterns as 4-D vectors for the same number of epochs (``use_epochs=True``,
-random order). The goal of issue 2: the 10,000-node Rigid Map trains in less wall time than
+random order). The targets: the 10,000-node Rigid Map trains in less wall time than
 MiniSom's 625-node SOM, and ``is_valid`` answers ≥ 1,000,000 queries/s on one core (queries mostly
 inside the learned region, like a real take).
 
@@ -26,8 +26,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from rigidmap import limits
-from rigidmap.maps import RigidMap
+from rigidmap import RigidMap, limits
 
 
 def _median_time(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
@@ -85,9 +84,7 @@ def main(argv: list[str] | None = None) -> None:
         print("minisom not installed: `pip install minisom` for the side-by-side figure")
 
     def run_rigid() -> RigidMap:
-        return RigidMap(n_nodes=args.nodes, max_epochs=args.epochs, method="paper", seed=0).fit(
-            data
-        )
+        return RigidMap(n_nodes=args.nodes, max_epochs=args.epochs, seed=0).fit(data)
 
     t_rm, c_rm, rm = _median_times(run_rigid, args.repeat)
     assert isinstance(rm, RigidMap)
@@ -122,12 +119,15 @@ def main(argv: list[str] | None = None) -> None:
     queries = limits.sample_virtual_limb(
         args.queries, cone, "mixed", fraction_valid=0.9, seed=3
     ).quaternions
-    small = RigidMap(method="paper", seed=0).fit(
+    small = RigidMap(seed=0).fit(
         limits.sample_virtual_limb(2000, cone, "valid", seed=1).quaternions
     )
     print(f"\n{'usage (one core, workers=1)':<44} {'inputs/s':>12}")
     nq = max(args.queries // 10, 1)
-    for label, m in ((f"default map, {small.n_nodes_} nodes", small), (f"{rm.n_nodes_} nodes", rm)):
+    for label, m in (
+        (f"RigidMap() defaults, {small.n_nodes_} nodes", small),
+        (f"{rm.n_nodes_} nodes", rm),
+    ):
         t_valid, _ = _median_time(lambda m=m: m.is_valid(queries), args.repeat)
         print(f"{'is_valid, ' + label:<44} {args.queries / t_valid:12,.0f}")
         t_corr, _ = _median_time(lambda m=m: m.correct(queries[:nq]), args.repeat)

@@ -8,8 +8,9 @@ layer allows concurrent kernels.
 
 Run from the project root::
 
-    python benchmarks/bench_training.py                 # 8 joints, 3 runs, paper mode
-    python benchmarks/bench_training.py --joints 30 --runs 1 --method default
+    python benchmarks/bench_training.py                 # 8 joints, 3 runs, the paper's method
+    python benchmarks/bench_training.py --joints 30 --runs 1 --method local
+    python benchmarks/bench_training.py --nodes 1000 --epochs 10   # smaller maps
 """
 
 from __future__ import annotations
@@ -31,7 +32,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--method", default="paper")
     parser.add_argument("--pools", default="thread,process,serial")
+    parser.add_argument("--nodes", type=int, default=None, help="map nodes (tool default)")
+    parser.add_argument("--epochs", type=int, default=None, help="most epochs (tool default)")
     args = parser.parse_args(argv)
+    size = {"n_nodes": args.nodes, "max_epochs": args.epochs}
+    map_params = {k: v for k, v in size.items() if v is not None}
     if not SOURCE.exists():
         print(f"{SOURCE} not found: the benchmark needs ../shared/data", file=sys.stderr)
         return 2
@@ -41,13 +46,18 @@ def main(argv: list[str] | None = None) -> int:
     motion = read_motion(SOURCE)
     joints = [n for n, p in zip(motion.joint_names, motion.parents, strict=True) if p >= 0]
     joints = joints[: args.joints]
-    print(f"{SOURCE.name}: {motion.n_frames} frames, {len(joints)} joints, method={args.method}")
+    print(
+        f"{SOURCE.name}: {motion.n_frames} frames, {len(joints)} joints, method={args.method}, "
+        f"maps {map_params or 'tool default'}"
+    )
     medians: dict[str, float] = {}
     for pool in args.pools.split(","):
         times = []
         for _ in range(args.runs):
             t0 = time.perf_counter()
-            ModelSet.train([motion], joints=joints, method=args.method, pool=pool, n_jobs=2)
+            ModelSet.train(
+                [motion], joints=joints, method=args.method, pool=pool, n_jobs=2, **map_params
+            )
             times.append(time.perf_counter() - t0)
         medians[pool] = statistics.median(times)
         print(

@@ -2,36 +2,14 @@
 
 A :class:`ModelSet` is trained from motions that share one skeleton, saved as one folder
 (``manifest.json`` plus one ``.npz`` per joint) and loaded back to clean other takes of that skeleton
-(:func:`mocap_clean.cleanup.clean`).
-
-Training, per joint
--------------------
-1. gather the valid (unmasked) frames of every training file;
-2. reference = the sign-robust mean of them (:func:`rigidmap.quaternion.mean`); every quaternion is
-   flipped into the reference's hemisphere, at training and at cleanup;
-3. when there are more than ``max_patterns`` frames, keep ``max_patterns`` of them, **evenly strided**
-   over the concatenated frames (``floor(k·n/max_patterns)``): deterministic, independent of the seed,
-   and it keeps the whole time range of every file;
-4. train ``RigidMap(method=..., seed=..., **map_params)``; the per-joint seed is derived from ``seed``
-   and the joint's name, so results do not depend on ``n_jobs`` or on which joints are trained.
-
-Nearly constant joints (the spread — the largest angle of a training frame from the reference — is
-below :data:`CONSTANT_SPREAD_DEG`; fingers and End-Site parents in CMU files) get a small map
-(at most :data:`CONSTANT_MAX_NODES` nodes, at most :data:`CONSTANT_MAX_PATTERNS` patterns), so they
-train in milliseconds, and a threshold floor of :data:`CONSTANT_THRESHOLD_FLOOR_DEG`: a constant
-track would otherwise get a threshold of ~1e-8 rad and every frame of another take whose constant
-differs by a rounding of the file's decimals would be flagged. The floor is recorded in the summary.
-
-Joints train in parallel (``n_jobs``; ``pool="auto"`` uses threads when numba's threading layer is
-thread-safe, else spawned processes); each joint's map depends only on its data and derived seed, so
-the model is bitwise the same for any ``n_jobs`` and pool.
+(:func:`mocap_clean.cleanup.clean`). How each joint's map is trained (the method's estimator,
+nearly constant joints, subsampling, seeds, the worker pool) is in :mod:`mocap_clean.training`.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import contextlib
 import copy
+import dataclasses
 import hashlib
 import json
 import math
@@ -39,11 +17,10 @@ import os
 import re
 import shutil
 import tempfile
-import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,7 +32,26 @@ from . import __version__
 from .errors import ConfigError, MocapError, ModelError, SkeletonMismatchError
 from .io.hashing import file_sha256
 from .motion import Motion
-from .workers import process_pool
+from .training import (
+    CONSTANT_MAX_NODES,
+    CONSTANT_MAX_PATTERNS,
+    CONSTANT_SPREAD_DEG,
+    CONSTANT_THRESHOLD_FLOOR_DEG,
+    METHODS,
+    POOLS,
+    JointTask,
+    Progress,
+    build_map,
+    canonical_method,
+    joint_frames,
+    joint_seed,
+    joint_task,
+    run_tasks,
+    set_threshold,
+)
+
+if TYPE_CHECKING:
+    from rigidmap import RigidMap
 
 __all__ = [
     "CONSTANT_MAX_NODES",
@@ -64,26 +60,16 @@ __all__ = [
     "CONSTANT_THRESHOLD_FLOOR_DEG",
     "FORMAT_VERSION",
     "JointModel",
+    "METHODS",
     "ModelSet",
+    "build_map",
+    "canonical_method",
+    "set_threshold",
 ]
 
 #: Version of the model folder layout (``manifest.json`` + ``.npz`` per joint).
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
-
-#: A joint whose training frames all lie within this angle (degrees) of the reference is "constant".
-CONSTANT_SPREAD_DEG = 0.5
-#: Threshold floor (degrees) for constant joints.
-CONSTANT_THRESHOLD_FLOOR_DEG = 1.0
-#: Map size cap for constant joints (point layouts whose size is chosen: superfib, osphere).
-CONSTANT_MAX_NODES = 64
-#: Pattern cap for constant joints.
-CONSTANT_MAX_PATTERNS = 256
-
-_SIZED_LAYOUTS = {"superfib", "osphere"}
-_POOLS = ("auto", "thread", "process", "serial")
-
-Progress = Callable[[int, int, str], None]
 
 
 @dataclass(eq=False)
@@ -99,7 +85,8 @@ class JointModel:
     reference : ndarray, shape (4,)
         Hemisphere reference (scalar first, ``w ≥ 0``); inputs are flipped to ``q·reference ≥ 0``.
     map : rigidmap.RigidMap
-        The fitted map (its ``threshold_`` is in radians).
+        The fitted map (its ``threshold_`` is in radians); composed with a local boundary for the
+        ``"local"`` method.
     summary : dict
         Training summary: ``training_frames``, ``patterns``, ``threshold_deg``, ``epochs``,
         ``converged``, ``seconds``, ``spread_deg``, ``constant``, ``threshold_floor_deg``.
@@ -112,7 +99,7 @@ class JointModel:
     name: str
     index: int
     reference: NDArray[np.float64]
-    map: Any
+    map: RigidMap
     summary: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     file: str = ""
@@ -161,26 +148,16 @@ def _skeleton_differences(
     return parts
 
 
-def _joint_seed(seed: int, name: str) -> int:
-    """A per-joint seed from the set seed and the joint name (stable across runs and n_jobs)."""
-    digest = hashlib.sha256(f"{int(seed)}:{name}".encode()).digest()
-    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
-
-
-def _strided(n: int, m: int) -> NDArray[np.int64]:
-    """``m`` indices evenly strided over ``range(n)`` (all of them when ``n <= m``)."""
-    if n <= m:
-        return np.arange(n, dtype=np.int64)
-    return (np.arange(m, dtype=np.int64) * n) // m
-
-
 def _cleanup_rule() -> dict[str, Any]:
-    """The temporal-evidence rule :func:`mocap_clean.cleanup.clean` applies to default-mode maps."""
+    """The temporal-evidence rule :func:`mocap_clean.cleanup.clean` applies to local-method maps."""
     return {"temporal": TemporalRule().record(), "correct_novel": False}
 
 
 def _jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays (and tuples) inside ``value`` to JSON types."""
+    """Convert numpy scalars/arrays, tuples and dataclasses (a rule's constants) inside ``value``
+    to JSON types."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _jsonable(dataclasses.asdict(value))
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -198,110 +175,88 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _map_parameters(rm: Any) -> dict[str, Any]:
-    """The map's constructor parameters as recorded in the manifest."""
-    return _jsonable(rm.get_params())
+def _map_parameters(rm: RigidMap) -> dict[str, Any]:
+    """The map's constructor parameters as recorded in the manifest (the boundary's as a dict)."""
+    params = rm.get_params()
+    boundary = params.pop("boundary")
+    params["boundary"] = None if boundary is None else boundary.get_params()
+    return _jsonable(params)
 
 
-# ------------------------------------------------------------------------------------ training
-@dataclass
-class _Task:
-    name: str
-    patterns: NDArray[np.float64]
-    params: dict[str, Any]
-    floor_rad: float
-    groups: NDArray[np.int64] | None = None
-    times: NDArray[np.float64] | None = None
-
-
-def set_threshold(rm: Any, angle: float) -> None:
-    """Set a fitted map's validity threshold to ``angle`` (radians of rotation).
-
-    The paper-mode test of :class:`rigidmap.RigidMap` compares 4-D chords against
-    ``_chord_threshold`` (``2·sin(angle/4)``, the chord of that rotation angle); both it and the
-    public ``threshold_`` are set, and both are saved with the map.
-    """
-    rm.threshold_ = float(angle)
-    boundary = getattr(rm, "boundary_", None)
-    if boundary is not None:  # default mode: the local boundary's ε is the threshold
-        boundary.set_epsilon(float(angle))
-        boundary.calibration_["threshold_floor_deg"] = math.degrees(float(angle))
-    if hasattr(rm, "_chord_threshold"):
-        rm._chord_threshold = (
-            float(2.0 * math.sin(float(angle) / 4.0)) if angle > 0 else float(angle)
-        )
-
-
-def _fit(task: _Task) -> tuple[str, Any, float]:
-    """Train one joint's map (runs in a worker process or thread)."""
-    from rigidmap import RigidMap
-
-    t0 = time.perf_counter()
-    rm = RigidMap(**task.params)
-    rm.fit(task.patterns, groups=task.groups, times=task.times)
-    if task.floor_rad > 0.0 and float(rm.threshold_) < task.floor_rad:
-        set_threshold(rm, task.floor_rad)
-    return task.name, rm, time.perf_counter() - t0
-
-
-def _threads_are_safe() -> bool:
-    """Whether joints may train in threads: numba's parallel kernels are safe to launch from several
-    threads under the ``tbb`` and ``omp`` threading layers, not under ``workqueue``."""
-    try:
-        import numba
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return True
-    with contextlib.suppress(ValueError):  # raises until a parallel kernel has run
-        return numba.threading_layer() in ("tbb", "omp")
-    layer = str(numba.config.THREADING_LAYER)
-    if layer in ("tbb", "omp", "threadsafe"):
-        return True
-    if layer == "workqueue":
-        return False
-    import importlib
-
-    for pool in ("tbbpool", "omppool"):  # "default" tries tbb, then omp, then workqueue
-        try:
-            importlib.import_module(f"numba.np.ufunc.{pool}")
-            return True
-        except ImportError:
-            continue
-    return False
-
-
-def _run_tasks(
-    tasks: list[_Task], n_jobs: int | None, pool: str, progress: Progress | None
-) -> Iterator[tuple[str, Any, float]]:
-    total = len(tasks)
-    if n_jobs is None:
-        n_jobs = os.cpu_count() or 1
-    n_jobs = max(1, min(int(n_jobs), total))
-    if pool == "auto":
-        pool = "thread" if _threads_are_safe() else "process"
-    if n_jobs == 1 or pool == "serial":
-        for done, task in enumerate(tasks, 1):
-            out = _fit(task)
-            if progress is not None:
-                progress(done, total, task.name)
-            yield out
-        return
-    if pool == "process":
-        executor: cf.Executor = process_pool(n_jobs)  # one thread per training process
+def _chosen_joints(first: Motion, joints: Sequence[str] | None, exclude_root: bool) -> list[str]:
+    """The joints to model, in skeleton order (see :meth:`ModelSet.train`)."""
+    names, parents = first.signature
+    if joints is None:
+        chosen = [n for n, p in zip(names, parents, strict=True) if not (exclude_root and p < 0)]
     else:
-        executor = cf.ThreadPoolExecutor(max_workers=n_jobs)
-    try:
-        # Largest jobs first so the pool does not end on one long joint.
-        order = sorted(tasks, key=lambda t: -len(t.patterns) * (t.floor_rad == 0.0))
-        futures = {executor.submit(_fit, t): t.name for t in order}
-        for done, fut in enumerate(cf.as_completed(futures), 1):
-            out = fut.result()
-            if progress is not None:
-                progress(done, total, futures[fut])
-            yield out
-    except BaseException:
-        executor.shutdown(wait=True, cancel_futures=True)  # do not train the rest for nothing
-        raise
-    executor.shutdown(wait=True)
+        chosen = []
+        for j in joints:
+            if j not in names:
+                raise MocapError(
+                    f"no joint named {j!r} in the training skeleton "
+                    f"({', '.join(names[:8])}{', ...' if len(names) > 8 else ''})",
+                    file=first.path,
+                    joint=j,
+                )
+            if j not in chosen:
+                chosen.append(j)
+        chosen.sort(key=names.index)
+    if not chosen:
+        raise MocapError(
+            "no joints to model: every joint is a root (parent -1) and exclude_root is set; "
+            "pass exclude_root=False or name the joints (angle files such as Plug-in-Gait "
+            "store each joint angle as its own root)",
+            file=first.path,
+        )
+    return chosen
+
+
+def _joint_model(
+    name: str,
+    index: int,
+    rm: RigidMap,
+    seconds: float,
+    info: dict[str, Any],
+    method: str,
+    fname: str,
+) -> tuple[JointModel, dict[str, Any]]:
+    """One trained joint: its :class:`JointModel` and its entry in the manifest."""
+    summary = {
+        "training_frames": info["training_frames"],
+        "patterns": info["patterns"],
+        "threshold_deg": math.degrees(float(rm.threshold_)),
+        "epochs": int(rm.n_epochs_),
+        "converged": bool(rm.converged_),
+        "seconds": round(float(seconds), 4),
+        "spread_deg": info["spread_deg"],
+        "constant": info["constant"],
+        "threshold_floor_deg": info["threshold_floor_deg"],
+    }
+    jm = JointModel(
+        name=name,
+        index=index,
+        reference=np.asarray(info["reference"], dtype=np.float64),
+        map=rm,
+        summary=summary,
+        seed=int(info["seed"]),
+        file=fname,
+    )
+    entry = {
+        "index": jm.index,
+        "file": fname,
+        "reference": jm.reference.tolist(),
+        "layout": str(info["params"].get("layout", "superfib")),
+        "method": method,
+        "parameters": _map_parameters(rm),
+        "threshold_rad": float(rm.threshold_),
+        "threshold_deg": summary["threshold_deg"],
+        "training_frames": info["training_frames"],
+        "seed": jm.seed,
+        "summary": summary,
+    }
+    if rm.boundary_ is not None:  # the local method: leave-out block, quantile, ε, cover
+        entry["calibration"] = dict(rm.boundary_.calibration_)
+    return jm, entry
 
 
 # ----------------------------------------------------------------------------------- ModelSet
@@ -375,7 +330,7 @@ class ModelSet:
         joints: Sequence[str] | None = None,
         exclude_root: bool = True,
         max_patterns: int = 20_000,
-        method: str = "default",
+        method: str = "local",
         n_jobs: int | None = None,
         progress: Progress | None = None,
         seed: int = 0,
@@ -396,12 +351,12 @@ class ModelSet:
             Leave out the root's global orientation (default).
         max_patterns : int
             Most training patterns per joint; more frames are evenly strided down to this many.
-        method : {"default", "paper"}
-            The maps' test/correction mode (see :class:`rigidmap.RigidMap`): ``"default"`` (the
-            default, the project's mode) or ``"paper"`` (the published method). Default because
-            on CMU 01_01→12_01 it flags 0.02 % of clean cells against paper's 15.6 % (recall 0.993
-            against 0.963, ``benchmarks/eval_accuracy.py --real``). In ``"default"`` mode
-            each map's local boundary is calibrated leaving out ±0.5 s of the same take around each
+        method : {"local", "paper"}
+            How the maps test and correct (:func:`build_map`): ``"local"`` (the default: each map
+            composed with a local boundary) or ``"paper"`` (the published method); ``"default"``
+            is read as ``"local"``. The local method is the default because it flags far fewer
+            clean cells at a higher recall (docs/tuning.md, section "Methods on real captures").
+            Its boundaries are calibrated leaving out ±0.5 s of the same take around each
             held-out frame (take = index of the training motion, time = frame · frame_time).
         n_jobs : int, optional
             Joints trained at once (default: the number of CPUs). Results do not depend on it.
@@ -411,12 +366,13 @@ class ModelSet:
             Seeds the maps (one derived seed per joint).
         pool : {"auto", "thread", "process", "serial"}
             How joints run in parallel. ``"auto"`` (default): threads when numba's threading layer
-            allows concurrent kernel launches (tbb, omp), else spawned processes. Measured on
-            2 busy cores, 8 CMU joints (1000 nodes, 10 epochs, 2752 frames), medians of 3: threads
-            7.7 s, serial 12.8 s, spawned processes 22.8 s (each process imports and compiles the
-            kernels first). Results are bitwise the same for every choice.
+            allows concurrent kernel launches (tbb, omp), else spawned processes (slower: each
+            imports and compiles the kernels first; docs/tuning.md, section "Training pools").
+            Results are bitwise the same for every choice.
         **map_params
-            Passed to :class:`rigidmap.RigidMap` (``layout``, ``n_nodes``, ``max_epochs``, ...).
+            Passed to the estimator (:func:`build_map`): :class:`rigidmap.RigidMap` parameters
+            (``layout``, ``n_nodes``, ``max_epochs``, ...) and, for ``"local"``, those of
+            :class:`rigidmap.boundary.LocalBoundary` (``k``, ``quantile``, ...).
 
         Returns
         -------
@@ -432,8 +388,8 @@ class ModelSet:
             For a map parameter :class:`rigidmap.RigidMap` rejects (unknown name, bad value).
         """
         motions = list(motions)
-        if pool not in _POOLS:
-            raise ConfigError(f"unknown pool {pool!r}; expected one of {', '.join(_POOLS)}")
+        if pool not in POOLS:
+            raise ConfigError(f"unknown pool {pool!r}; expected one of {', '.join(POOLS)}")
         if not motions:
             raise MocapError("no training motions given")
         if max_patterns < 1:
@@ -446,138 +402,43 @@ class ModelSet:
                 raise SkeletonMismatchError(
                     f"skeleton differs from {first.name}: " + "; ".join(diff), file=m.path
                 )
-        if joints is None:
-            chosen = [
-                n for n, p in zip(names, parents, strict=True) if not (exclude_root and p < 0)
-            ]
-        else:
-            chosen = []
-            for j in joints:
-                if j not in names:
-                    raise MocapError(
-                        f"no joint named {j!r} in the training skeleton "
-                        f"({', '.join(names[:8])}{', ...' if len(names) > 8 else ''})",
-                        file=first.path,
-                        joint=j,
-                    )
-                if j not in chosen:
-                    chosen.append(j)
-            chosen.sort(key=names.index)
-
-        if not chosen:
-            raise MocapError(
-                "no joints to model: every joint is a root (parent -1) and exclude_root is set; "
-                "pass exclude_root=False or name the joints (angle files such as Plug-in-Gait "
-                "store each joint angle as its own root)",
-                file=first.path,
-            )
+        chosen = _chosen_joints(first, joints, exclude_root)
+        method = canonical_method(method)
         base_params = dict(map_params)
-        base_params["method"] = method
-        layout = str(base_params.get("layout", "superfib"))
-        from rigidmap import RigidMap
-
         try:  # a bad map parameter is the user's error: say so before any work
-            RigidMap(**base_params)
+            build_map(method, **base_params)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"bad map parameter: {exc}") from None
 
-        tasks: list[_Task] = []
+        tasks: list[JointTask] = []
         prepared: dict[str, dict[str, Any]] = {}
         skipped: dict[str, str] = {}
         for name in chosen:
-            parts, take, when = [], [], []
-            for i_m, m in enumerate(motions):
-                j = m.joint_index(name)
-                rows = np.flatnonzero(m.valid[:, j] & np.isfinite(m.quaternions[:, j]).all(axis=1))
-                parts.append(m.quaternions[rows, j])
-                take.append(np.full(rows.size, i_m, dtype=np.int64))
-                when.append(rows * float(m.frame_time))
-            q = np.concatenate(parts, axis=0) if parts else np.empty((0, 4))
-            take_ids = np.concatenate(take) if take else np.empty(0, np.int64)
-            frame_times = np.concatenate(when) if when else np.empty(0)
+            q, take_ids, frame_times = joint_frames(motions, name)
             if len(q) == 0:
                 reason = "no valid frames in the training files"
                 if joints is not None:
                     raise MocapError(reason, file=first.path, joint=name)
                 skipped[name] = reason
                 continue
-            q = Q.normalize(q)
-            ref = Q.mean(q)
-            q = Q.align_hemisphere(q, ref)
-            spread = float(np.degrees(Q.angle(q, ref).max()))
-            constant = spread < CONSTANT_SPREAD_DEG
-            params = dict(base_params)
-            params["seed"] = _joint_seed(seed, name)
-            cap = max_patterns
-            floor = 0.0
-            if constant:
-                cap = min(cap, CONSTANT_MAX_PATTERNS)
-                floor = math.radians(CONSTANT_THRESHOLD_FLOOR_DEG)
-                if layout in _SIZED_LAYOUTS:
-                    params["n_nodes"] = min(int(params.get("n_nodes", 2000)), CONSTANT_MAX_NODES)
-            keep = _strided(len(q), cap)
-            patterns = np.ascontiguousarray(q[keep])
-            # Take id and frame time of each pattern: the default mode's calibration leaves out
-            # ±0.5 s blocks of the same take (frame_time · frame).
-            tasks.append(_Task(name, patterns, params, floor, take_ids[keep], frame_times[keep]))
-            prepared[name] = {
-                "reference": ref,
-                "training_frames": len(q),
-                "patterns": len(patterns),
-                "spread_deg": spread,
-                "constant": constant,
-                "threshold_floor_deg": math.degrees(floor),
-                "seed": params["seed"],
-                "params": params,
-            }
+            params = {**base_params, "seed": joint_seed(seed, name)}
+            task, prepared[name] = joint_task(
+                name, q, take_ids, frame_times, method, params, max_patterns
+            )
+            tasks.append(task)
 
         fitted: dict[str, tuple[Any, float]] = {}
-        for name, rm, seconds in _run_tasks(tasks, n_jobs, pool, progress):
+        for name, rm, seconds in run_tasks(tasks, n_jobs, pool, progress):
             fitted[name] = (rm, seconds)
 
         models: dict[str, JointModel] = {}
         joint_entries: dict[str, Any] = {}
         for k, name in enumerate(n for n in chosen if n in fitted):
             rm, seconds = fitted[name]
-            info = prepared[name]
-            summary = {
-                "training_frames": info["training_frames"],
-                "patterns": info["patterns"],
-                "threshold_deg": math.degrees(float(rm.threshold_)),
-                "epochs": int(getattr(rm, "n_epochs_", 0)),
-                "converged": bool(getattr(rm, "converged_", False)),
-                "seconds": round(float(seconds), 4),
-                "spread_deg": info["spread_deg"],
-                "constant": info["constant"],
-                "threshold_floor_deg": info["threshold_floor_deg"],
-            }
             fname = f"{k:03d}_{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.npz"
-            jm = JointModel(
-                name=name,
-                index=names.index(name),
-                reference=np.asarray(info["reference"], dtype=np.float64),
-                map=rm,
-                summary=summary,
-                seed=int(info["seed"]),
-                file=fname,
+            models[name], joint_entries[name] = _joint_model(
+                name, names.index(name), rm, seconds, prepared[name], method, fname
             )
-            models[name] = jm
-            joint_entries[name] = {
-                "index": jm.index,
-                "file": fname,
-                "reference": jm.reference.tolist(),
-                "layout": str(info["params"].get("layout", layout)),
-                "method": method,
-                "parameters": _map_parameters(rm),
-                "threshold_rad": float(rm.threshold_),
-                "threshold_deg": summary["threshold_deg"],
-                "training_frames": info["training_frames"],
-                "seed": jm.seed,
-                "summary": summary,
-            }
-            boundary = getattr(rm, "boundary_", None)
-            if boundary is not None:  # default mode: leave-out block, quantile, ε, cover
-                joint_entries[name]["calibration"] = dict(boundary.calibration_)
 
         inputs = []
         for m in motions:
@@ -602,7 +463,7 @@ class ModelSet:
                 },
                 "joints": joint_entries,
                 "skipped": skipped,
-                **({"cleanup": _cleanup_rule()} if method == "default" else {}),
+                **({"cleanup": _cleanup_rule()} if method == "local" else {}),
                 "inputs": inputs,
             }
         )

@@ -3,7 +3,11 @@
 Modules are loaded on first use so that ``import rigidmap`` stays cheap (numba kernels compile
 lazily). Public names::
 
-    from rigidmap import RigidMap, QuaternionSOM, layouts, limits, quaternion, metrics
+    from rigidmap import RigidMap, LocalBoundary, default_estimator
+    from rigidmap import layouts, limits, quaternion, metrics
+
+``RigidMap()`` is the paper's method; ``default_estimator()`` is the Rigid Map composed with a
+local boundary (``RigidMap(boundary=LocalBoundary())``), the tool's default.
 """
 
 from __future__ import annotations
@@ -13,11 +17,26 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-_MODULES = {"quaternion", "layouts", "limits", "metrics", "correction", "maps", "som"}
+_MODULES = {
+    "baseline",
+    "boundary",
+    "correction",
+    "exceptions",
+    "layouts",
+    "limits",
+    "metrics",
+    "neighbours",
+    "quaternion",
+    "som",
+    "temporal",
+}
 _NAMES = {
-    "RigidMap": "maps",
-    "QuaternionSOM": "som",
+    "RigidMap": "som.rigid",
+    "QuaternionSOM": "som.grid",
+    "default_estimator": "som.rigid",
+    "LocalBoundary": "boundary",
     "CorrectionResult": "correction",
+    "NotFittedError": "exceptions",
 }
 
 __all__ = sorted(_MODULES | set(_NAMES))

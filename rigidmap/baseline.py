@@ -103,13 +103,13 @@ class NearestFrameBaseline:
         corr = np.zeros(xq.shape[0])
         if bad.size:
             out[bad] = quat.align_hemisphere(self.frames_[i[bad]], xq[bad])
-            corr[bad] = np.degrees(d[bad])
+            corr[bad] = d[bad]
         return CorrectionResult(
             quaternions=out,
             valid=valid,
             distance=d,
             halvings=np.zeros(xq.shape[0], dtype=np.int64),
-            correction_deg=corr,
+            correction=corr,
             resolved=np.ones(xq.shape[0], dtype=bool),
         )
 

@@ -1,10 +1,9 @@
 """Validity threshold and dichotomic correction, shared by every map type.
 
-The paper's mode (``method="paper"``) tests an input by one global threshold on its distance to the
-map's response and corrects an invalid input by bisection on the slerp arc from the input toward its
-response. Both steps are plain functions over two callables, ``test`` and ``respond``, so that
-:class:`rigidmap.RigidMap` and :class:`rigidmap.QuaternionSOM` share one implementation, and a later
-mode can swap in a better test (or response) without touching the search.
+The paper's method tests an input by one global threshold on its distance to the map's response
+and corrects an invalid input by bisection on the slerp arc from the input toward its response.
+Both steps are plain functions over two callables, ``test`` and ``respond``, so that
+:class:`rigidmap.RigidMap` and :class:`rigidmap.QuaternionSOM` share one implementation.
 """
 
 from __future__ import annotations
@@ -29,7 +28,9 @@ ARC_TOLERANCE = 1e-7
 
 @dataclass(frozen=True)
 class CorrectionResult:
-    """Per-row outcome of :func:`dichotomic` (and of ``RigidMap.correct``).
+    """Per-row outcome of a correction (:func:`dichotomic`, ``RigidMap.correct``, ...).
+
+    Every angle is in radians.
 
     Attributes
     ----------
@@ -42,8 +43,8 @@ class CorrectionResult:
         Distance of the input to the map's response, radians (rotation angle).
     halvings : ndarray of int, shape (n,)
         Bisection steps actually used (0 for valid inputs).
-    correction_deg : ndarray, shape (n,)
-        Rotation angle between input and output, degrees (0 for valid inputs).
+    correction : ndarray, shape (n,)
+        Rotation angle between input and output, radians (0 for valid inputs).
     resolved : ndarray of bool, shape (n,)
         The output passes the test.
     node : ndarray of int, shape (n,), optional
@@ -56,7 +57,7 @@ class CorrectionResult:
     valid: NDArray[np.bool_]
     distance: Array
     halvings: NDArray[np.int64]
-    correction_deg: Array
+    correction: Array
     resolved: NDArray[np.bool_]
     node: NDArray[np.int64] | None = None
 
@@ -155,13 +156,13 @@ def dichotomic(
         corrected = quat.slerp(xb, rb, hi)
         out[bad] = corrected
         used[bad] = steps
-        corr[bad] = np.degrees(quat.angle(xb, corrected))
+        corr[bad] = quat.angle(xb, corrected)
         resolved[bad] = np.asarray(test(corrected), dtype=bool)
     return CorrectionResult(
         quaternions=out,
         valid=valid,
         distance=np.asarray(distance, dtype=np.float64),
         halvings=used,
-        correction_deg=corr,
+        correction=corr,
         resolved=resolved,
     )

@@ -42,7 +42,7 @@ def test_correct_replaces_by_the_nearest_frame(hinge):
         np.degrees(quat.angle(res.quaternions[1:], expected)), 0.0, atol=1e-6
     )
     assert np.all(np.sum(res.quaternions[1:] * x[1:], axis=1) >= 0.0)
-    np.testing.assert_allclose(res.correction_deg, [0.0, 26.0, 26.0, 110.0], atol=1e-6)
+    np.testing.assert_allclose(np.degrees(res.correction), [0.0, 26.0, 26.0, 110.0], atol=1e-6)
     assert res.resolved.all() and np.all(res.halvings == 0)
     assert hinge.is_valid(res.quaternions).all()
 

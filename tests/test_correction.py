@@ -61,7 +61,7 @@ def test_valid_rows_bitwise_unchanged_and_invalid_on_boundary() -> None:
     v = res.valid
     assert v.any() and (~v).any()
     np.testing.assert_array_equal(res.quaternions[v], x[v])
-    assert np.all(res.halvings[v] == 0) and np.all(res.correction_deg[v] == 0.0)
+    assert np.all(res.halvings[v] == 0) and np.all(res.correction[v] == 0.0)
     # Invalid rows end inside the region, within the bisection resolution of its boundary.
     ang = quat.angle(res.quaternions[~v], quat.identity())
     assert np.all(ang <= RADIUS + 1e-12)
@@ -70,7 +70,7 @@ def test_valid_rows_bitwise_unchanged_and_invalid_on_boundary() -> None:
     assert res.resolved.all()
     # The output lies on the arc from the input to the response, so it keeps the input's sign.
     assert np.all(np.sum(res.quaternions[~v] * x[~v], axis=1) > 0)
-    np.testing.assert_allclose(res.correction_deg[~v], np.degrees(arc - ang), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(res.correction[~v], arc - ang, rtol=1e-9, atol=np.radians(1e-9))
 
 
 def test_halvings_used_bounded_and_early_stop() -> None:

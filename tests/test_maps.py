@@ -1,4 +1,5 @@
-"""RigidMap: kernel maths against exact references, training, usage, correction, save/load, errors."""
+"""RigidMap: kernel maths against exact references, training, usage, correction, save/load, errors;
+the map composed with a local boundary (``default_estimator``)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from rigidmap import _kernels, limits
+from rigidmap import LocalBoundary, NotFittedError, default_estimator, limits
 from rigidmap import quaternion as quat
-from rigidmap.maps import FORMAT_VERSION, RigidMap, _cull_bounds, _spatial_blocks
+from rigidmap.som import kernels, nearest
+from rigidmap.som.base import FORMAT_VERSION
+from rigidmap.som.rigid import RigidMap, _cull_bounds, _spatial_blocks
 
 CONE = limits.SwingCone((0.0, 0.0, 1.0), 60.0)
 
@@ -22,7 +25,7 @@ def train() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def fitted(train: np.ndarray) -> RigidMap:
-    return RigidMap(n_nodes=300, max_epochs=12, seed=0, method="paper").fit(train)
+    return RigidMap(n_nodes=300, max_epochs=12, seed=0).fit(train)
 
 
 # ---------------------------------------------------------------- kernel maths
@@ -39,7 +42,7 @@ def test_kernel_slerp_matches_exact() -> None:
     x[: k // 2] *= -1.0
     a = rng.random(n)
     a[:100], a[100:200] = 0.0, 1.0
-    got = _kernels.slerp_rows(w, x, a)
+    got = kernels.slerp_rows(w, x, a)
     ref = quat.slerp(w, x, a)
     assert quat.angle(got, ref).max() < 1e-13
     assert np.abs(np.linalg.norm(got, axis=1) - 1.0).max() < 1e-14
@@ -47,7 +50,7 @@ def test_kernel_slerp_matches_exact() -> None:
 
 def test_kernel_exp_and_atan_bounds() -> None:
     y = -np.linspace(0.0, 60.0, 100001)
-    got = _kernels.exp_rows(y)
+    got = kernels.exp_rows(y)
     assert np.max(np.abs(got - np.exp(y))) < 3e-14
     near = y >= -20.0  # every update kept at the default truncation
     assert np.max(np.abs(got[near] / np.exp(y[near]) - 1.0)) < 5e-14
@@ -55,7 +58,7 @@ def test_kernel_exp_and_atan_bounds() -> None:
     t = np.linspace(0.0, 1.0, 100001)
     z = np.sqrt(t[1:])
     ref = np.concatenate([[1.0], np.arctan(z) / z])
-    assert np.max(np.abs(_kernels.atan_ratio_rows(t) - ref)) < 3e-15
+    assert np.max(np.abs(kernels.atan_ratio_rows(t) - ref)) < 3e-15
 
 
 def _reference_epoch(w, p, x, winners, lam, sigma, phi, eps):
@@ -75,7 +78,7 @@ def _kernel_epoch(w, p, x, winners, lam, sigma, phi, eps, block):
     pb = p[perm]
     cull2 = np.ascontiguousarray(_cull_bounds(pb, bounds).T)
     w_t = np.ascontiguousarray(w[perm].T)
-    n = _kernels.rigid_epoch(
+    n = kernels.rigid_epoch(
         w_t,
         np.ascontiguousarray(pb.T),
         bounds,
@@ -158,9 +161,9 @@ def test_convergence_stops_early_on_easy_data() -> None:
 
 
 def test_determinism_by_seed(train: np.ndarray) -> None:
-    a = RigidMap(n_nodes=150, max_epochs=4, seed=5).fit(train)
-    b = RigidMap(n_nodes=150, max_epochs=4, seed=5).fit(train)
-    c = RigidMap(n_nodes=150, max_epochs=4, seed=6).fit(train)
+    a = default_estimator(n_nodes=150, max_epochs=4, seed=5).fit(train)
+    b = default_estimator(n_nodes=150, max_epochs=4, seed=5).fit(train)
+    c = default_estimator(n_nodes=150, max_epochs=4, seed=6).fit(train)
     np.testing.assert_array_equal(a.weights_, b.weights_)
     assert a.threshold_ == b.threshold_
     assert not np.array_equal(a.weights_, c.weights_)
@@ -177,7 +180,7 @@ def test_determinism_by_seed(train: np.ndarray) -> None:
     ],
 )
 def test_variants_fit_and_test(kw: dict, train: np.ndarray) -> None:
-    rm = RigidMap(n_nodes=300, max_epochs=5, seed=0, method="paper", **kw).fit(train)
+    rm = RigidMap(n_nodes=300, max_epochs=5, seed=0, **kw).fit(train)
     valid = rm.is_valid(train)
     if kw.get("threshold_quantile", 1.0) < 1.0:
         assert 0.85 <= valid.mean() < 1.0
@@ -209,7 +212,7 @@ def test_valid_inputs_pass_far_outside_fail_and_are_corrected(fitted: RigidMap) 
     # Onto the boundary of the learned region: inside the cone or within the threshold of it.
     assert np.all(after <= fitted.threshold_ + 1e-6)
     assert np.all(after < before - np.radians(60))
-    np.testing.assert_allclose(res.correction_deg, np.degrees(quat.angle(far, res.quaternions)))
+    np.testing.assert_allclose(res.correction, quat.angle(far, res.quaternions))
 
 
 def test_correct_leaves_valid_rows_bitwise(fitted: RigidMap, train: np.ndarray) -> None:
@@ -289,7 +292,7 @@ def test_load_rejects_other_format_version_and_class(fitted: RigidMap, tmp_path)
     fitted.save(path)
     other = tmp_path / "v99.npz"
     _rewrite_manifest(path, other, format_version=99)
-    with pytest.raises(ValueError, match=r"v99\.npz.*99.*format version 1"):
+    with pytest.raises(ValueError, match=r"v99\.npz.*99.*format versions 1, 2"):
         RigidMap.load(other)
     som = tmp_path / "som.npz"
     _rewrite_manifest(path, som, **{"class": "QuaternionSOM"})
@@ -328,13 +331,19 @@ def test_training_errors() -> None:
         RigidMap().fit(np.full((5, 4), np.nan))
 
 
-def test_unfitted_map_errors() -> None:
-    rm = RigidMap()
+@pytest.mark.parametrize("make", [RigidMap, default_estimator])
+def test_unfitted_map_errors(make) -> None:
+    rm = make()
     for call in (rm.is_valid, rm.respond, rm.distance, rm.correct, rm.node_coverage):
-        with pytest.raises(ValueError, match="not fitted"):
+        with pytest.raises(NotFittedError, match="This RigidMap is not fitted"):
             call(quat.random(3))
     with pytest.raises(ValueError, match="not fitted"):
         rm.save("never.npz")
+    for call in (lambda: rm.set_threshold(0.1), rm.without_boundary):
+        with pytest.raises(NotFittedError, match="not fitted"):
+            call()
+    with pytest.raises(AttributeError):
+        rm.boundary_  # noqa: B018  (set by fit only)
 
 
 @pytest.mark.parametrize(
@@ -349,7 +358,6 @@ def test_unfitted_map_errors() -> None:
         ({"init": "zeros"}, "init"),
         ({"threshold_quantile": 0.0}, "threshold_quantile"),
         ({"smooth": -1}, "smooth"),
-        ({"method": "magic"}, "method"),
         ({"truncation": 1.0}, "truncation"),
     ],
 )
@@ -358,19 +366,30 @@ def test_parameter_errors(kw: dict, word: str) -> None:
         RigidMap(**kw)
 
 
-# ---------------------------------------------------------------- default mode (issue 5)
+def test_boundary_and_method_parameter_errors() -> None:
+    with pytest.raises(TypeError, match="method"):
+        RigidMap(method="paper")  # the method is the composition now
+    with pytest.raises(TypeError, match=r"`boundary` to be a LocalBoundary or None, got str"):
+        RigidMap(boundary="local")
+    with pytest.raises(TypeError, match="n_node"):
+        default_estimator(n_node=10)
+    with pytest.raises(ValueError, match="quantile"):
+        default_estimator(quantile=2.0)
+
+
+# ---------------------------------------------------------------- composed with a local boundary
 
 
 @pytest.fixture(scope="module")
 def fitted_default(train: np.ndarray) -> RigidMap:
-    return RigidMap(n_nodes=300, max_epochs=12, seed=0, method="default").fit(train)
+    return default_estimator(n_nodes=300, max_epochs=12, seed=0).fit(train)
 
 
-def test_default_mode_trains_the_same_map_and_delegates_to_its_boundary(
+def test_default_estimator_trains_the_same_map_and_delegates_to_its_boundary(
     fitted_default: RigidMap, train: np.ndarray
 ) -> None:
-    paper = RigidMap(n_nodes=300, max_epochs=12, seed=0, method="paper").fit(train)
-    # The Rigid Map itself is trained exactly as in the paper's mode.
+    paper = RigidMap(n_nodes=300, max_epochs=12, seed=0).fit(train)
+    # The Rigid Map itself is trained exactly as in the paper's method.
     np.testing.assert_array_equal(paper.weights_, fitted_default.weights_)
     assert paper.boundary_ is None
     b = fitted_default.boundary_
@@ -384,22 +403,84 @@ def test_default_mode_trains_the_same_map_and_delegates_to_its_boundary(
     np.testing.assert_array_equal(res.quaternions, ref.quaternions)
     np.testing.assert_array_equal(res.node, paper.correct(x).node)
     assert res.resolved.all() and not res.valid[50:].all()
-    # The paper's mode is unchanged: its correction is the dichotomic search on its own threshold.
+    # The paper's method is unchanged: its correction is the dichotomic search on its own threshold.
     pres = paper.correct(x)
     assert np.array_equal(pres.valid, paper.distance(x) <= paper.threshold_ + 1e-12)
     assert paper.threshold_ > fitted_default.threshold_
 
 
-def test_default_mode_save_load_round_trip(fitted_default: RigidMap, tmp_path) -> None:
+def test_default_estimator_splits_parameters_and_seeds_both(train: np.ndarray) -> None:
+    est = default_estimator(n_nodes=300, max_epochs=12, seed=4, k=20, surface=False)
+    params = est.get_params()
+    assert params["seed"] == 4 and params["n_nodes"] == 300
+    b = params["boundary"]
+    assert isinstance(b, LocalBoundary)
+    assert b.get_params() == LocalBoundary(k=20, surface=False, seed=4).get_params()
+    est.fit(train)
+    # fit fits a copy: the given boundary stays unfitted
+    assert est.boundary_ is not b and est.boundary_.k == 20 and est.boundary_.seed == 4
+    with pytest.raises(ValueError, match="not fitted"):
+        b.is_valid(train[:3])
+    assert RigidMap().get_params()["boundary"] is None
+
+
+def test_set_params_validates_and_keeps_the_fit(fitted: RigidMap, train: np.ndarray) -> None:
+    rm = RigidMap(n_nodes=300, max_epochs=12, seed=0)
+    assert rm.set_params(seed=3, boundary=LocalBoundary(k=8)) is rm
+    assert rm.seed == 3 and rm.boundary.k == 8
+    with pytest.raises(ValueError, match=r"Invalid parameters \['method'\]"):
+        rm.set_params(method="paper")
+    with pytest.raises(ValueError, match="n_nodes"):
+        rm.set_params(n_nodes=0)
+    assert rm.n_nodes == 300  # a rejected value leaves the parameters as they were
+    x = quat.random(200, seed=3)
+    before = fitted.distance(x)
+    copy = fitted.without_boundary().set_params(smooth=3)
+    assert fitted.smooth == 0 and copy.smooth == 3
+    np.testing.assert_array_equal(fitted.distance(x), before)
+
+
+def test_without_boundary_is_the_paper_method_of_the_same_map(
+    fitted_default: RigidMap, train: np.ndarray
+) -> None:
+    paper = RigidMap(n_nodes=300, max_epochs=12, seed=0).fit(train)
+    alone = fitted_default.without_boundary()
+    assert alone.boundary is None and alone.boundary_ is None
+    assert fitted_default.boundary_ is not None  # the original keeps its boundary
+    assert alone.threshold_ == paper.threshold_
+    x = np.concatenate([train[:50], quat.random(300, seed=5)])
+    np.testing.assert_array_equal(alone.is_valid(x), paper.is_valid(x))
+    np.testing.assert_array_equal(alone.distance(x), paper.distance(x))
+    np.testing.assert_array_equal(alone.correct(x).quaternions, paper.correct(x).quaternions)
+
+
+def test_set_threshold_moves_the_paper_threshold_and_the_boundary(train: np.ndarray) -> None:
+    rm = default_estimator(n_nodes=300, max_epochs=12, seed=0).fit(train)
+    paper = RigidMap(n_nodes=300, max_epochs=12, seed=0).fit(train)
+    far = quat.random(300, seed=6)
+    angle = 2.0 * rm.threshold_
+    for m in (rm, paper):
+        m.set_threshold(angle)
+        assert m.threshold_ == angle
+    assert rm.boundary_.epsilon_ == angle
+    np.testing.assert_array_equal(rm.without_boundary().is_valid(far), paper.is_valid(far))
+    # The paper's test compares chords: the threshold's rotation angle round-trips.
+    assert paper.without_boundary().threshold_ == pytest.approx(angle, rel=1e-12)
+    paper.set_threshold(-1.0)
+    assert not paper.is_valid(train).any()
+
+
+def test_default_estimator_save_load_round_trip(fitted_default: RigidMap, tmp_path) -> None:
     path = tmp_path / "default.npz"
     fitted_default.save(path)
     with np.load(path, allow_pickle=False) as data:
         manifest = json.loads(str(data["manifest"]))
         assert any(k.startswith("boundary_") for k in data.files)
-    assert manifest["parameters"]["method"] == "default"
+    assert manifest["method"] == "local" and "method" not in manifest["parameters"]
     assert manifest["boundary_calibration"]["epsilon"] == fitted_default.boundary_.epsilon_
     back = RigidMap.load(path)
-    assert back.method == "default" and back.threshold_ == fitted_default.threshold_
+    assert back.threshold_ == fitted_default.threshold_
+    assert back.boundary.get_params() == fitted_default.boundary.get_params()
     x = quat.random(400, seed=9)
     a, b = fitted_default.correct(x), back.correct(x)
     np.testing.assert_array_equal(a.quaternions, b.quaternions)
@@ -407,16 +488,47 @@ def test_default_mode_save_load_round_trip(fitted_default: RigidMap, tmp_path) -
     assert back.boundary_.calibration_ == fitted_default.boundary_.calibration_
 
 
-def test_default_mode_passes_blocks_to_the_calibration(train: np.ndarray) -> None:
+def _as_format_1(src, dst) -> None:
+    """Rewrite a saved map in format version 1: the method among the parameters, "default" for
+    the local boundary, and the same arrays."""
+    with np.load(src, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    manifest = json.loads(str(arrays["manifest"]))
+    method = manifest.pop("method")
+    manifest["parameters"]["method"] = "default" if method == "local" else method
+    manifest["format_version"] = 1
+    arrays["manifest"] = np.array(json.dumps(manifest, sort_keys=True))
+    np.savez(dst, **arrays)
+
+
+@pytest.mark.parametrize("which", ["paper", "local"])
+def test_format_1_files_load_the_same(
+    which: str, fitted: RigidMap, fitted_default: RigidMap, tmp_path
+) -> None:
+    rm = fitted if which == "paper" else fitted_default
+    rm.save(tmp_path / "new.npz")
+    _as_format_1(tmp_path / "new.npz", tmp_path / "old.npz")
+    back = RigidMap.load(tmp_path / "old.npz")
+    assert (back.boundary is None) == (which == "paper")
+    assert back.threshold_ == rm.threshold_
+    x = quat.random(400, seed=9)
+    np.testing.assert_array_equal(back.distance(x), rm.distance(x))
+    np.testing.assert_array_equal(back.correct(x).quaternions, rm.correct(x).quaternions)
+    back.save(tmp_path / "again.npz")  # written in the current format
+    with np.load(tmp_path / "again.npz") as data:
+        manifest = json.loads(str(data["manifest"]))
+    assert manifest["format_version"] == FORMAT_VERSION and manifest["method"] == which
+
+
+def test_default_estimator_passes_blocks_to_the_calibration(train: np.ndarray) -> None:
     times = np.arange(train.shape[0]) / 120.0
-    rm = RigidMap(n_nodes=300, max_epochs=12, seed=0, method="default")
+    rm = default_estimator(n_nodes=300, max_epochs=12, seed=0)
     rm.fit(train, groups=np.zeros(train.shape[0], int), times=times)
     cal = rm.boundary_.calibration_
     assert cal["leave_out"] == "±0.5 s within group"
-    # ±0.5 s, or less when a block would span more than LEAVE_OUT_MAX_SHARE of the take.
-    from rigidmap.boundary import LEAVE_OUT_MAX_SHARE
-
-    half = min(0.5, 0.5 * LEAVE_OUT_MAX_SHARE * times[-1])
+    # ±0.5 s, or less when a block would span more than its share of the take.
+    share = rm.boundary_.tuning.leave_out_max_share
+    half = min(0.5, 0.5 * share * times[-1])
     assert cal["leave_out_s_min"] == pytest.approx(half)
     assert cal["leave_out_block_max"] == 2 * math.floor(half * 120 + 1e-9) + 1
 
@@ -467,8 +579,6 @@ def _brute_nearest(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 @pytest.mark.parametrize("kind", ["uniform", "bunched", "line", "plane", "identical"])
 def test_tree_nearest_is_exact_on_bunched_and_uniform_maps(kind: str) -> None:
-    from rigidmap.maps import _exact_tree
-
     w = _bunched_maps()[kind]
     rng = np.random.default_rng(7)
     base = w[rng.integers(0, w.shape[0], 1500)]
@@ -476,7 +586,7 @@ def test_tree_nearest_is_exact_on_bunched_and_uniform_maps(kind: str) -> None:
     x = np.concatenate([quat.normalize(base + noise), quat.random(500, seed=8), w[:50]])
     x[::3] *= -1.0  # either sign
     x = np.ascontiguousarray(x)
-    idx, d = _kernels.tree_nearest(x, *_exact_tree(w))
+    idx, d = nearest.tree_nearest(x, *nearest.exact_tree(w))
     ref_i, ref_d = _brute_nearest(x, w)
     np.testing.assert_array_equal(d, ref_d)  # bit for bit, the formula of the grid's test
     np.testing.assert_array_equal(idx, ref_i)  # ties: the smallest index, + before −
@@ -490,7 +600,8 @@ def test_map_on_nearly_constant_data_agrees_with_ckdtree_and_its_test() -> None:
     centre = quat.normalize(np.array([0.7, -0.1, 0.6, 0.2]))
     v = rng.normal(size=(400, 3)) * 2e-4
     v[:4] *= 200.0  # a few frames ~2-3° off: the threshold is as wide as they are
-    rm = RigidMap(n_nodes=300, max_epochs=8, seed=0).fit(quat.multiply(quat.exp_map(v), centre))
+    rm = default_estimator(n_nodes=300, max_epochs=8, seed=0)
+    rm.fit(quat.multiply(quat.exp_map(v), centre))
     spread = np.median(
         quat.chord(rm.weights_, rm.weights_.mean(axis=0) / np.linalg.norm(rm.weights_.mean(axis=0)))
     )
@@ -508,6 +619,9 @@ def test_map_on_nearly_constant_data_agrees_with_ckdtree_and_its_test() -> None:
     valid = rm.is_valid(x)
     assert 0.05 < valid.mean() < 0.95
     np.testing.assert_array_equal(valid, rm.distance(x) <= rm.threshold_)
+    # The map's own test (the bucket grid) agrees with its distance too.
+    paper = rm.without_boundary()
+    np.testing.assert_array_equal(paper.is_valid(x), paper.distance(x) <= paper.threshold_)
 
 
 def test_correct_reports_the_usage_winner(fitted: RigidMap, train: np.ndarray) -> None:

@@ -18,7 +18,12 @@ from mocap_clean import (
     SkeletonMismatchError,
     clean,
 )
-from mocap_clean.models import CONSTANT_THRESHOLD_FLOOR_DEG, FORMAT_VERSION
+from mocap_clean.models import (
+    CONSTANT_THRESHOLD_FLOOR_DEG,
+    FORMAT_VERSION,
+    build_map,
+    canonical_method,
+)
 from rigidmap import quaternion as Q
 
 SMALL = {"n_nodes": 300, "max_epochs": 5}
@@ -86,7 +91,7 @@ def test_train_models_every_joint_but_the_root(trained):
 
 def test_training_frames_pass_their_own_test(trained):
     m, models = trained
-    _, table = clean(m, models)
+    table = clean(m, models).frames
     assert table.valid.all(), table[~table.valid].groupby("joint").size()
 
 
@@ -171,8 +176,8 @@ def test_joint_order_may_differ(trained):
     pos = {old: new for new, old in enumerate(order)}
     parents = [pos[PARENTS[i]] if PARENTS[i] >= 0 else -1 for i in order]
     shuffled = Motion(names, parents, m.quaternions[:, order], m.frame_time)
-    _, t1 = clean(m, models)
-    _, t2 = clean(shuffled, models)
+    t1 = clean(m, models).frames
+    t2 = clean(shuffled, models).frames
     t1 = t1.sort_values(["joint", "frame"]).reset_index(drop=True)
     t2 = t2.sort_values(["joint", "frame"]).reset_index(drop=True)
     assert t1.equals(t2)
@@ -252,11 +257,61 @@ def test_save_load_round_trip(trained, tmp_path):
     bad = m.quaternions.copy()
     bad[10:20, 3] = Q.multiply(Q.exp_map([np.pi * 0.9, 0, 0]), bad[10:20, 3])
     probe = Motion(NAMES, PARENTS, bad, m.frame_time)
-    c1, t1 = clean(probe, models)
-    c2, t2 = clean(probe, loaded)
-    assert t1.equals(t2)
-    assert t1.corrected.any()
-    np.testing.assert_array_equal(c1.quaternions, c2.quaternions)
+    r1, r2 = clean(probe, models), clean(probe, loaded)
+    assert r1.frames.equals(r2.frames)
+    assert r1.frames.corrected.any()
+    np.testing.assert_array_equal(r1.motion.quaternions, r2.motion.quaternions)
+
+
+def test_method_names_and_the_old_default_name(trained):
+    m, models = trained  # the default method: local
+    assert models.manifest["training"]["method"] == "local"
+    entry = models.manifest["joints"]["LArm"]
+    assert entry["method"] == "local"
+    assert entry["parameters"]["boundary"]["seed"] == entry["parameters"]["seed"]
+    assert "cleanup" in models.manifest
+    old = ModelSet.train([m], method="default", n_jobs=1, **SMALL)  # still read: means local
+    assert old.manifest["training"]["method"] == "local"
+    assert old.config_hash() == models.config_hash()
+    paper = ModelSet.train([m], method="paper", n_jobs=1, **SMALL)
+    assert paper.manifest["joints"]["LArm"]["parameters"]["boundary"] is None
+    assert "cleanup" not in paper.manifest
+    for name in models.joint_names:  # the same maps, with and without their boundary
+        np.testing.assert_array_equal(paper[name].map.weights_, models[name].map.weights_)
+        assert paper[name].map.boundary_ is None and models[name].map.boundary_ is not None
+
+
+def test_canonical_method_and_build_map():
+    assert canonical_method("default") == canonical_method("local") == "local"
+    assert canonical_method("paper") == "paper"
+    with pytest.raises(ConfigError, match=r"'boundary'.*local, paper"):
+        canonical_method("boundary")
+    assert build_map("paper", n_nodes=10).boundary is None
+    local = build_map("local", n_nodes=10, k=8, seed=3)
+    assert local.boundary.k == 8 and local.boundary.seed == local.seed == 3
+    with pytest.raises(TypeError):
+        build_map("paper", k=8)  # a boundary parameter without a boundary
+
+
+def test_models_saved_in_map_format_1_load_the_same(trained, tmp_path):
+    """A model folder whose joint files predate the method names ("default" in format 1)."""
+    m, models = trained
+    path = models.save(tmp_path / "model")
+    for jm in models.models.values():
+        with np.load(path / jm.file, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        manifest = json.loads(str(arrays["manifest"]))
+        method = manifest.pop("method")
+        manifest["parameters"]["method"] = "default" if method == "local" else method
+        manifest["format_version"] = 1
+        arrays["manifest"] = np.array(json.dumps(manifest, sort_keys=True))
+        np.savez(path / jm.file, **arrays)
+    loaded = ModelSet.load(path)
+    assert loaded.config_hash() == models.config_hash()
+    bad = m.quaternions.copy()
+    bad[10:20, 3] = Q.multiply(Q.exp_map([np.pi * 0.9, 0, 0]), bad[10:20, 3])
+    probe = Motion(NAMES, PARENTS, bad, m.frame_time)
+    assert clean(probe, loaded).frames.equals(clean(probe, models).frames)
 
 
 def test_save_refuses_to_overwrite(trained, tmp_path):
@@ -326,7 +381,7 @@ def test_all_roots_need_exclude_root_false():
     m = synth(n=100, parents=[-1] * len(NAMES))
     with pytest.raises(MocapError, match="exclude_root=False"):
         ModelSet.train([m], n_jobs=1, method="paper", **SMALL)
-    # paper mode: 100 frames (1 s) is one leave-out block, too few to calibrate the default mode
+    # the paper's method: 100 frames (1 s) is one leave-out block, too few to calibrate the local one
     assert (
         ModelSet.train([m], exclude_root=False, n_jobs=1, method="paper", **SMALL).joint_names
         == NAMES
@@ -344,16 +399,16 @@ def test_bad_map_parameters_are_config_errors():
 
 
 def test_failing_joint_stops_training(monkeypatch):
-    import mocap_clean.models as models_module
+    import mocap_clean.training as training
 
-    real_fit = models_module._fit
+    real_fit = training._fit
 
     def fit(task):
         if task.name == "LArm":
             raise ValueError("boom")
         return real_fit(task)
 
-    monkeypatch.setattr(models_module, "_fit", fit)
+    monkeypatch.setattr(training, "_fit", fit)
     with pytest.raises(ValueError, match="boom"):
         ModelSet.train([synth(n=100)], n_jobs=2, pool="thread", **SMALL)
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigidmap import _kernels, limits
+from rigidmap import limits
 from rigidmap import quaternion as quat
-from rigidmap.maps import RigidMap
-from rigidmap.som import QuaternionSOM
+from rigidmap.som import QuaternionSOM, RigidMap, kernels
 
 CONE = limits.SwingCone((0.0, 0.0, 1.0), 60.0)
 
@@ -45,7 +44,7 @@ def test_som_kernel_matches_numpy_reference(eps: float) -> None:
     for lam, sigma in ((0.8, 3.0), (0.3, 0.7)):
         ref, ref_win = _reference_som_epoch(w, grid, x, lam, sigma, 2.0, eps)
         w_t = np.ascontiguousarray(w.T)
-        win = _kernels.som_epoch(
+        win = kernels.som_epoch(
             w_t, np.ascontiguousarray(grid.T), x, lam, 1.0 / (2.0 * sigma**2), eps
         )
         np.testing.assert_array_equal(win, ref_win)

@@ -1,9 +1,9 @@
 """Quaternion SOM: the 25×25-grid self-organising map baseline of the same line of work.
 
-Same usage interface as :class:`rigidmap.RigidMap` (respond, distance, threshold, is_valid, correct,
-save/load — shared code in :class:`rigidmap.maps.QuaternionMap`); only training differs: the winner
-of each step is the node whose **weight** is nearest the pattern (it moves as the map learns), and
-the neighbourhood is a Gaussian over **grid** coordinates.
+Same usage interface as :class:`rigidmap.som.RigidMap` (respond, distance, threshold, is_valid,
+correct, save/load — shared code in :class:`rigidmap.som.base.QuaternionMap`); only training
+differs: the winner of each step is the node whose **weight** is nearest the pattern (it moves as
+the map learns), and the neighbourhood is a Gaussian over **grid** coordinates.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rigidmap import quaternion as quat
-from rigidmap.maps import QuaternionMap
+from rigidmap.som import kernels
+from rigidmap.som.base import QuaternionMap
 
 __all__ = ["QuaternionSOM"]
 
@@ -47,7 +48,7 @@ class QuaternionSOM(QuaternionMap):
         ``φ`` > 0. Default 2.
     init : {"random"}
         Seeded random unit quaternions in the hemisphere of the data.
-    threshold_quantile, smooth, method, truncation, seed
+    threshold_quantile, smooth, truncation, seed
         As for :class:`RigidMap`.
 
     Attributes
@@ -76,11 +77,10 @@ class QuaternionSOM(QuaternionMap):
         init: str = "random",
         threshold_quantile: float = 1.0,
         smooth: int = 0,
-        method: str = "paper",
         truncation: float = 1e-8,
         seed: int = 0,
     ) -> None:
-        super().__init__(smooth=smooth, threshold_quantile=threshold_quantile, method=method)
+        super().__init__(smooth=smooth, threshold_quantile=threshold_quantile)
         for name, value in (("rows", rows), ("cols", cols)):
             if int(value) != value or value < 1:
                 raise ValueError(f"Expected `{name}` to be a positive integer, got {value!r}.")
@@ -109,8 +109,6 @@ class QuaternionSOM(QuaternionMap):
 
     def fit(self, patterns: ArrayLike) -> Self:
         """Train on valid patterns, shape (n, 4), n ≥ 1 (any sign). Returns self."""
-        from rigidmap import _kernels
-
         x = self._check_patterns(patterns)
         rng = np.random.default_rng(self.seed)
         self.pole_ = quat.mean(x)
@@ -124,7 +122,7 @@ class QuaternionSOM(QuaternionMap):
         usage, _ = self._usage(np.ascontiguousarray(w_t.T), x)
 
         def run_epoch(order: NDArray[np.int64], lam: float, width: float) -> None:
-            _kernels.som_epoch(w_t, grid_t, x[order], lam, width, self.truncation)
+            kernels.som_epoch(w_t, grid_t, x[order], lam, width, self.truncation)
 
         self._train_epochs(x, w_t, usage, rng, run_epoch)
         self.weights_ = np.ascontiguousarray(quat.align_hemisphere(w_t.T, self.pole_))
