@@ -6,21 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_metrics import brute_nearest, rotation_about_z
 
 from rigidmap import layouts, neighbours, quaternion
-
-
-def rotation_about_z(deg):
-    """Unit quaternions of rotations by `deg` degrees about z, shape (len(deg), 4)."""
-    half = np.radians(np.asarray(deg, float)) / 2
-    return np.stack([np.cos(half), 0 * half, 0 * half, np.sin(half)], axis=-1)
-
-
-def brute_nearest(queries, points, k):
-    """Reference: rotation angle to every point, sorted."""
-    ang = quaternion.angle(queries[:, None, :], points[None, :, :])
-    order = np.argsort(ang, axis=1, kind="stable")[:, :k]
-    return order, np.take_along_axis(ang, order, axis=1)
 
 
 @settings(max_examples=30, deadline=None)
