@@ -25,9 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rigidmap import limits, metrics
-from rigidmap.maps import QuaternionMap, RigidMap
-from rigidmap.som import QuaternionSOM
+from rigidmap import QuaternionSOM, RigidMap, limits, metrics
+from rigidmap.som.base import QuaternionMap
 
 
 @dataclass
@@ -113,25 +112,21 @@ def main(argv: list[str] | None = None) -> list[Row]:
     makers: list[tuple[str, Callable[[], QuaternionMap]]] = [
         (
             f"RigidMap superfib {nodes}, hemisphere",
-            lambda: RigidMap(n_nodes=nodes, max_epochs=epochs, method="paper", seed=s),
+            lambda: RigidMap(n_nodes=nodes, max_epochs=epochs, seed=s),
         ),
         (
             f"RigidMap superfib {nodes}, whole sphere",
-            lambda: RigidMap(
-                n_nodes=nodes, hemisphere=False, max_epochs=epochs, method="paper", seed=s
-            ),
+            lambda: RigidMap(n_nodes=nodes, hemisphere=False, max_epochs=epochs, seed=s),
         ),
         (
             "RigidMap union720, whole sphere",
-            lambda: RigidMap(
-                layout="union720", hemisphere=False, max_epochs=epochs, method="paper", seed=s
-            ),
+            lambda: RigidMap(layout="union720", hemisphere=False, max_epochs=epochs, seed=s),
         ),
         (
             "RigidMap union720, hemisphere",
-            lambda: RigidMap(layout="union720", max_epochs=epochs, method="paper", seed=s),
+            lambda: RigidMap(layout="union720", max_epochs=epochs, seed=s),
         ),
-        ("QuaternionSOM 25×25", lambda: QuaternionSOM(max_epochs=epochs, method="paper", seed=s)),
+        ("QuaternionSOM 25×25", lambda: QuaternionSOM(max_epochs=epochs, seed=s)),
     ]
     rows = [evaluate(name, make, train, test, cone) for name, make in makers]
     _print(rows)

@@ -1,4 +1,4 @@
-"""Cleanup accuracy: the default mode against the paper's mode and the nearest-frame baseline.
+"""Cleanup accuracy: the local method against the paper's method and the nearest-frame baseline.
 
 Synthetic part (``--synthetic``): three reference regions with exact answers (:mod:`rigidmap.limits`):
 
@@ -24,12 +24,12 @@ mixed test set (10,000 inputs, half valid, independent draw) and score against t
 
 Each figure is the median over ``--seeds`` seeds (training and test sets redrawn per seed).
 
-Methods: ``default`` = :class:`rigidmap.boundary.LocalBoundary` (what ``RigidMap()`` stores beside
-its weights), ``paper`` = ``RigidMap(method="paper")``, ``baseline`` =
-:class:`rigidmap.baseline.NearestFrameBaseline` (25°).
+Methods: ``local`` = :class:`rigidmap.boundary.LocalBoundary` (what the tool's default,
+``rigidmap.default_estimator()``, fits beside its map; ``--methods default`` is read as ``local``),
+``paper`` = ``RigidMap()``, ``baseline`` = :class:`rigidmap.baseline.NearestFrameBaseline` (25°).
 
 ``--speed`` measures ``is_valid`` and ``correct`` throughput on take-like queries (95 % valid).
-``--sweep`` scans the default mode's ``k`` and ``quantile`` on ``cone90`` (how the defaults were set).
+``--sweep`` scans the local method's ``k`` and ``quantile`` on ``cone90`` (how the defaults were set).
 
 ``--real`` (real captures; ``tests/test_real_accuracy.py`` asserts on the same code): per
 pair, train a model set, inject corruptions (:func:`corrupt` — single-frame flips, runs of 5–40
@@ -37,9 +37,9 @@ frames rotated by a constant 45–180° offset, small 20–40° excursions of 5�
 and clean; per method: ``recall`` (corrupted cells flagged invalid: ``valid`` and ``novel`` both
 False), ``clean_flag`` (% of clean cells flagged invalid), ``novel`` (% of clean cells reported
 novel), ``closer`` (% of corrected corrupted cells nearer the original than the corruption),
-``seconds`` (cleanup wall time). Methods: ``paper`` / ``default`` = the map's test and correction
-alone (``temporal=False``), ``paper+t`` / ``default+t`` = with temporal evidence (the default
-cleanup), ``baseline`` = nearest training frame, 25°. ``--real-seeds N`` repeats the corruption
+``seconds`` (cleanup wall time). Methods: ``paper`` / ``local`` = the map's test and correction
+alone (``temporal=False``), ``paper+t`` / ``local+t`` = with temporal evidence (``local+t`` is the
+default cleanup), ``baseline`` = nearest training frame, 25°. ``--real-seeds N`` repeats the corruption
 with seeds 0..N-1 (the models are trained once, seed 0) and prints the median and the worst case
 per pair × method. Then the same models clean the takes **without** corruptions — the test take,
 each training take and :data:`EXTRA_CLEAN_TAKES` — and the share of their cells flagged invalid is
@@ -51,7 +51,7 @@ Usage, from the root of a source checkout::
     python -m lab.evaluation --synthetic --quick    # one seed, 2,000 and 6,000 only
     python -m lab.evaluation --speed
     python -m lab.evaluation --sweep
-    python -m lab.evaluation --synthetic --default '{"surface": false}'  # hull test alone
+    python -m lab.evaluation --synthetic --local '{"surface": false}'  # hull test alone
     python -m lab.evaluation --real
     python -m lab.evaluation --real --real-seeds 3   # corruption seeds 0, 1, 2
     python -m lab.evaluation --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3
@@ -66,6 +66,7 @@ On the C3D halves each joint gets 3 corrupted cells and runs are cut to 3 frames
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import json
 import time
 from collections.abc import Callable
@@ -78,6 +79,7 @@ from rigidmap import RigidMap, limits
 from rigidmap import quaternion as quat
 from rigidmap.baseline import NearestFrameBaseline
 from rigidmap.boundary import LocalBoundary
+from rigidmap.temporal import TemporalRule
 
 N_TEST = 10_000
 
@@ -99,14 +101,18 @@ def regions() -> dict[str, limits.Limit]:
     }
 
 
-def make_methods(names: list[str], **default_kw: Any) -> dict[str, Callable[[np.ndarray], Any]]:
-    """Factories ``fit(patterns) -> fitted model`` for the requested methods."""
+def make_methods(names: list[str], **local_kw: Any) -> dict[str, Callable[[np.ndarray], Any]]:
+    """Factories ``fit(patterns) -> fitted model`` for the requested methods.
+
+    ``local_kw`` are :class:`~rigidmap.boundary.LocalBoundary` arguments of the local method;
+    ``"default"`` is the local method's former name.
+    """
     out: dict[str, Callable[[np.ndarray], Any]] = {}
     for name in names:
-        if name == "default":
-            out[name] = lambda p, kw=default_kw: LocalBoundary(**kw).fit(p)
+        if name in ("local", "default"):
+            out["local"] = lambda p, kw=local_kw: LocalBoundary(**kw).fit(p)
         elif name == "paper":
-            out[name] = lambda p: RigidMap(method="paper").fit(p)
+            out[name] = lambda p: RigidMap().fit(p)
         elif name == "baseline":
             out[name] = lambda p: NearestFrameBaseline(25.0).fit(p)
         else:
@@ -186,11 +192,11 @@ def _fmt(row: dict[str, Any]) -> str:
     )
 
 
-def run_sweep(n: int, seeds: int, **default_kw: Any) -> None:
-    """``k`` × ``quantile`` of the default mode on cone90 (other LocalBoundary arguments:
-    ``default_kw``, e.g. ``surface=False`` for the hull test alone)."""
+def run_sweep(n: int, seeds: int, **local_kw: Any) -> None:
+    """``k`` × ``quantile`` of the local method on cone90 (other LocalBoundary arguments:
+    ``local_kw``, e.g. ``surface=False`` for the hull test alone)."""
     limit = regions()["cone90"]
-    print(f"# sweep on cone90, n={n}, median of {seeds} seeds, {default_kw or 'defaults'}")
+    print(f"# sweep on cone90, n={n}, median of {seeds} seeds, {local_kw or 'defaults'}")
     print("k  quantile  eps°   acc %  untouched %  err_inv °")
     for k in (24, 32, 40):
         for q in (0.995, 0.997, 0.998, 0.999):
@@ -198,7 +204,7 @@ def run_sweep(n: int, seeds: int, **default_kw: Any) -> None:
             for s in range(seeds):
                 train = limit_sample(n, limit, "valid", seed=1000 + s)
                 test = limit_sample(N_TEST, limit, "mixed", seed=2000 + s)
-                lb = LocalBoundary(**{**default_kw, "k": k, "quantile": q}).fit(train)
+                lb = LocalBoundary(**{**local_kw, "k": k, "quantile": q}).fit(train)
                 r = score(limit, lb, test)
                 r["eps"] = np.degrees(lb.epsilon_)
                 res.append(r)
@@ -219,7 +225,7 @@ def run_speed(n: int, repeats: int) -> None:
     # take-like: 95 % valid
     keep = np.concatenate([np.flatnonzero(q.valid)[:95_000], np.flatnonzero(~q.valid)[:5_000]])
     x = x[np.random.default_rng(0).permutation(keep)]
-    models = {m: f(train) for m, f in make_methods(["default", "paper", "baseline"]).items()}
+    models = {m: f(train) for m, f in make_methods(["local", "paper", "baseline"]).items()}
     print(
         f"# speed: {n} training patterns, {x.shape[0]} queries (95 % valid), median of {repeats}; "
         "per second of CPU time (process_time, robust on a shared machine) and of wall time"
@@ -274,10 +280,10 @@ REAL_TRAIN = {"pig_motion3": {"exclude_root": False}, "pig_sample09": {"exclude_
 #: trained on): GAMES-105 run_forward is 20 Hz motion upsampled to 60 Hz (speed changes every
 #: third frame), a case temporal rules can mistake for jumps.
 EXTRA_CLEAN_TAKES = {"games105": ("bvh/games105_run_forward.bvh",)}
-REAL_METHODS = ("paper", "paper+t", "default", "default+t", "baseline")
+REAL_METHODS = ("paper", "paper+t", "local", "local+t", "baseline")
 #: Methods of the clean-take check in ``--real`` (``paper`` is what a ``method = "paper"``
 #: pipeline runs: paper-mode maps get no temporal evidence unless asked).
-CLEAN_METHODS = ("paper", "paper+t", "default+t", "baseline")
+CLEAN_METHODS = ("paper", "paper+t", "local+t", "baseline")
 
 
 def corrupt(
@@ -332,31 +338,22 @@ def corrupt(
     return np.concatenate(out_f), np.concatenate(out_j), np.concatenate(out_q)
 
 
-def _paper_models(models: Any) -> Any:
-    """The paper's mode of a default-mode model set: the same maps without their local boundary.
+def paper_models(models: Any) -> Any:
+    """The paper's method of a local-method model set: the same maps without their local boundary.
 
     The Rigid Map is trained identically in both modes (``tests/test_maps.py``), so this is what
     ``ModelSet.train(method="paper")`` gives, without training twice.
     """
-    import copy
-    import dataclasses as dc
-    import math
-
     from mocap_clean import ModelSet
 
-    out = {}
-    for name, jm in models.models.items():
-        rm = copy.copy(jm.map)
-        rm.method, rm.boundary_ = "paper", None
-        rm.threshold_ = 4.0 * math.asin(min(0.5 * rm._chord_threshold, 1.0))
-        out[name] = dc.replace(jm, map=rm)
+    out = {
+        name: dc.replace(jm, map=jm.map.without_boundary()) for name, jm in models.models.items()
+    }
     return ModelSet(models.skeleton, out, models.manifest)
 
 
 def _baseline_models(models: Any, train: list[Any], aliases: Any = None) -> Any:
     """The model set with every joint's map replaced by the nearest-training-frame baseline."""
-    import dataclasses as dc
-
     from mocap_clean import ModelSet
 
     out = {}
@@ -403,7 +400,7 @@ def split_take(motion: Any) -> tuple[Any, Any]:
 
 
 def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict[str, Any]:
-    """Train the model sets of one pair: the default mode, its paper-mode twin and the baseline.
+    """Train the model sets of one pair: the local method, its paper twin and the baseline.
 
     Returns
     -------
@@ -417,11 +414,11 @@ def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict
     sets: dict[str, Any] = {}
     fit_s: dict[str, float] = {}
     t0 = time.perf_counter()
-    sets["default"] = ModelSet.train(
-        train, method="default", n_jobs=n_jobs, seed=seed, **REAL_MAP, **REAL_TRAIN.get(name, {})
+    sets["local"] = ModelSet.train(
+        train, method="local", n_jobs=n_jobs, seed=seed, **REAL_MAP, **REAL_TRAIN.get(name, {})
     )
-    fit_s["default"] = fit_s["paper"] = time.perf_counter() - t0
-    sets["paper"] = _paper_models(sets["default"])
+    fit_s["local"] = fit_s["paper"] = time.perf_counter() - t0
+    sets["paper"] = paper_models(sets["local"])
     t0 = time.perf_counter()
     sets["baseline"] = _baseline_models(sets["paper"], train)
     fit_s["baseline"] = time.perf_counter() - t0
@@ -432,13 +429,14 @@ def train_pair(name: str, root: Path, *, seed: int = 0, n_jobs: int = 2) -> dict
 def run_real_pair(
     name: str, root: Path, *, seed: int = 0, methods: tuple[str, ...] = REAL_METHODS,
     n_jobs: int = 2, trained: dict[str, Any] | None = None, corruption_seed: int | None = None,
-    whole_runs: bool = False,
+    whole_runs: bool = False, temporal_rule: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Train, corrupt, clean and score one pair; one row per method (see the module docstring).
 
     ``seed`` seeds the training and, unless ``corruption_seed`` is given, the corruptions;
     ``trained`` (from :func:`train_pair`) skips the training; ``whole_runs`` is passed to
-    :func:`corrupt`.
+    :func:`corrupt`; ``temporal_rule``: :class:`rigidmap.temporal.TemporalRule` fields that
+    differ from the defaults.
     """
     from mocap_clean import clean
 
@@ -459,10 +457,11 @@ def run_real_pair(
     for method in methods:
         mode = method.split("+")[0]
         t0 = time.perf_counter()
-        cleaned, table = clean(
+        result = clean(
             bad, sets[mode], aliases=aliases, temporal=method.endswith("+t"),
-            coverage=mode != "baseline",
+            coverage=mode != "baseline", rule=TemporalRule(**(temporal_rule or {})),
         )  # fmt: skip
+        cleaned, table = result.motion, result.frames
         seconds = time.perf_counter() - t0
         shape = (test.n_frames, len(names))
         valid = table["valid"].to_numpy().reshape(shape)
@@ -497,8 +496,9 @@ def run_real_pair(
 
 
 def clean_takes(
-    trained: dict[str, Any], methods: tuple[str, ...] = ("default+t",), root: Path | None = None
-) -> list[dict]:
+    trained: dict[str, Any], methods: tuple[str, ...] = ("local+t",), root: Path | None = None,
+    temporal_rule: dict[str, Any] | None = None,
+) -> list[dict]:  # fmt: skip
     """Clean the pair's takes **without** corruptions: the test take and every training take
     (and, given ``root``, the pair's :data:`EXTRA_CLEAN_TAKES`).
 
@@ -525,8 +525,8 @@ def clean_takes(
     for label, motion, al in takes:
         for method in methods:
             mode = method.split("+")[0]
-            _, table = clean(motion, sets[mode], aliases=al, temporal=method.endswith("+t"),
-                             coverage=False)  # fmt: skip
+            table = clean(motion, sets[mode], aliases=al, temporal=method.endswith("+t"),
+                          coverage=False, rule=TemporalRule(**(temporal_rule or {}))).frames  # fmt: skip
             present = ~table["gap"].to_numpy()
             flagged = ~table["valid"].to_numpy() & ~table["novel"].to_numpy() & present
             rows.append(
@@ -610,17 +610,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--synthetic", action="store_true", help="the synthetic accuracy table")
     ap.add_argument("--quick", action="store_true", help="one seed, sizes 2000 and 6000")
     ap.add_argument("--speed", action="store_true", help="is_valid / correct throughput")
-    ap.add_argument("--sweep", action="store_true", help="k × quantile sweep of the default mode")
+    ap.add_argument("--sweep", action="store_true", help="k × quantile sweep of the local method")
     ap.add_argument("--sizes", default="2000,6000,20000,60000")
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--methods", default="default,paper,baseline")
+    ap.add_argument("--methods", default="local,paper,baseline")
     ap.add_argument("--regions", default="cone90,ellipse,union")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument(
-        "--default", type=json.loads, default={}, metavar="JSON",
-        help='--synthetic/--sweep: LocalBoundary arguments of the default mode, e.g. \'{"surface": false}\'',
+        "--local", "--default", dest="local", type=json.loads, default={}, metavar="JSON",
+        help='--synthetic/--sweep: LocalBoundary arguments of the local method, e.g. \'{"surface": false}\'',
     )  # fmt: skip
-    ap.add_argument("--real", action="store_true", help="real captures: paper/default/baseline")
+    ap.add_argument("--real", action="store_true", help="real captures: paper/local/baseline")
     ap.add_argument(
         "--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data"
     )
@@ -628,6 +628,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--real-seeds", type=int, default=1, metavar="N",
         help="--real: corruption seeds 0..N-1 (models trained once, seed 0); median and min printed",
+    )  # fmt: skip
+    ap.add_argument(
+        "--temporal", type=json.loads, default={}, metavar="JSON",
+        help='--real: TemporalRule fields of the cleanup that differ from the defaults, e.g. \'{"strong_factor": 6}\'',
     )  # fmt: skip
     ap.add_argument(
         "--whole-runs", action="store_true",
@@ -644,7 +648,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"# synthetic: {N_TEST} mixed test inputs (half valid), median of {seeds} seed(s)")
         print(HEADER)
         rows = run_synthetic(
-            sizes, seeds, args.methods.split(","), args.regions.split(","), **args.default
+            sizes, seeds, args.methods.split(","), args.regions.split(","), **args.local
         )
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
@@ -661,11 +665,13 @@ def main(argv: list[str] | None = None) -> int:
             for cseed in range(n_seeds):
                 for row in run_real_pair(
                     pair, args.data, trained=trained, corruption_seed=cseed,
-                    whole_runs=args.whole_runs,
+                    whole_runs=args.whole_runs, temporal_rule=args.temporal,
                 ):  # fmt: skip
                     print(format_real(row), flush=True)
                     real_rows.append(row)
-            clean_rows += clean_takes(trained, methods=CLEAN_METHODS, root=args.data)
+            clean_rows += clean_takes(
+                trained, methods=CLEAN_METHODS, root=args.data, temporal_rule=args.temporal
+            )
         if n_seeds > 1:
             print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
             print(SUMMARY_HEADER)
@@ -680,7 +686,7 @@ def main(argv: list[str] | None = None) -> int:
                 json.dumps({"corrupted": real_rows, "clean_takes": clean_rows}, indent=1)
             )
     if args.sweep:
-        run_sweep(6000, seeds, **args.default)
+        run_sweep(6000, seeds, **args.local)
     if args.speed:
         run_speed(6000, 3 if not args.quick else 1)
     return 0

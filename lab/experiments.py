@@ -43,10 +43,9 @@ import os
 import time
 import zlib
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from functools import lru_cache
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -54,9 +53,12 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from mocap_clean.workers import process_pool, single_thread_env
+
 __all__ = [
     "COLUMNS",
     "DEFAULT_MODE",
+    "DEFAULT_MODES",
     "EXPERIMENTS",
     "Task",
     "default_correction",
@@ -75,12 +77,13 @@ Array = NDArray[np.float64]
 #: Experiment names, in the order ``all`` runs them (the paper's panels a–d, then ours).
 EXPERIMENTS = ("range", "epochs", "nodes", "patterns", "irregular")
 
-#: Name of the correction mode reported in the ``default`` column. ``"map"``: the map's own
-#: ``correct`` (the experiments train paper-mode maps, ``RigidMap(method="paper")``);
-#: ``"boundary"``: the local-boundary test and correction of :mod:`rigidmap.boundary` fitted on the same training patterns; any other name is
-#: taken as a ``RigidMap(method=...)`` and the map is retrained with that method (same seed, same
-#: patterns). See :func:`default_correction`.
-DEFAULT_MODE = "boundary"
+#: What the ``default`` column evaluates: ``"local"``, the tool's local-boundary method fitted on the
+#: same training patterns with the map's seed, or ``"map"``, the map's own correction (the
+#: experiments train the paper's method, ``RigidMap()``). See :func:`default_correction`.
+DEFAULT_MODE = "local"
+
+#: The names :data:`DEFAULT_MODE` may take.
+DEFAULT_MODES = ("local", "map")
 
 #: The swept quantity of each experiment (the x axis of its panel).
 X_LABELS = {
@@ -294,6 +297,11 @@ def plan(
         raise ValueError(f"Unknown experiment {name!r}; expected one of {', '.join(EXPERIMENTS)}.")
     if int(repeats) != repeats or repeats < 1:
         raise ValueError(f"Expected `repeats` to be a positive integer, got {repeats!r}.")
+    if default_mode not in DEFAULT_MODES:
+        raise ValueError(
+            f"Unknown default mode {default_mode!r}; expected one of "
+            f"{', '.join(map(repr, DEFAULT_MODES))}."
+        )
     s = _sizes(quick)
     base = {
         "experiment": name,
@@ -389,44 +397,36 @@ def default_correction(
         The patterns it was trained on.
     x : ndarray, shape (m, 4)
         Test inputs.
-    mode : str
-        ``"map"``: ``model.correct`` (what the map does by default). ``"boundary"``:
-        :class:`rigidmap.boundary.LocalBoundary` fitted on ``patterns`` (the project's
-        local-boundary test and correction; it does not use the map's weights). Any other name: a
-        ``method`` of the map class — the map is rebuilt with ``method=mode`` (same parameters and
-        seed) and fitted on ``patterns``, unless it already has that method.
+    mode : {"local", "map"}
+        ``"local"``: :class:`rigidmap.boundary.LocalBoundary` fitted on ``patterns``, the test and
+        correction of the tool's default (``rigidmap.default_estimator()`` fits the same beside
+        its map; it does not use the map's weights). ``"map"``: ``model.correct``.
     seed : int
         Seed of the local boundary's calibration.
 
     Returns
     -------
     rigidmap.correction.CorrectionResult
+
+    Raises
+    ------
+    ValueError
+        For a mode not in :data:`DEFAULT_MODES`.
     """
-    if mode == "map" or getattr(model, "method", None) == mode:
+    if mode == "map":
         return model.correct(x)
-    if mode == "boundary":
+    if mode == "local":
         from rigidmap.boundary import LocalBoundary
 
         return LocalBoundary(seed=seed).fit(patterns).correct(x)
-    params = {**model.get_params(), "method": mode}
-    return type(model)(**params).fit(patterns).correct(x)
+    raise ValueError(
+        f"Unknown default mode {mode!r}; expected one of {', '.join(map(repr, DEFAULT_MODES))}."
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # one task
 # --------------------------------------------------------------------------------------------
-
-
-def _limit_threads() -> None:
-    """Worker initialiser: one thread per process (numba, and BLAS where it was not yet loaded)."""
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ[var] = "1"
-    try:
-        import numba
-
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover - numba is a dependency
-        pass
 
 
 def _train(task: Task, patterns: Array) -> Any:
@@ -438,8 +438,6 @@ def _train(task: Task, patterns: Array) -> Any:
     kw["seed"] = _map_seed(task.seed, task.repeat)
     if task.method == "som":
         return QuaternionSOM(**kw).fit(patterns)
-    # The paper's columns: paper-mode maps, whatever RigidMap's default is.
-    kw.setdefault("method", "paper")
     kw["layout"] = task.layout
     if task.n_nodes is not None:
         kw["n_nodes"] = task.n_nodes
@@ -455,7 +453,7 @@ def _grid_neighbours(model: Any, a: NDArray[np.int64], b: NDArray[np.int64]) -> 
 
 
 def _map_quality(task: Task, model: Any, patterns: Array, x_valid: Array) -> dict[str, float]:
-    from rigidmap import layouts, metrics
+    from rigidmap import layouts, metrics, neighbours
 
     w = model.weights_
     out = {
@@ -463,7 +461,7 @@ def _map_quality(task: Task, model: Any, patterns: Array, x_valid: Array) -> dic
         "node_coverage": metrics.node_coverage(x_valid, w),
     }
     if task.method == "som":
-        idx, _ = metrics.nearest(x_valid, w, k=2)
+        idx, _ = neighbours.nearest(x_valid, w, k=2)
         out["topographic_error"] = float(np.mean(~_grid_neighbours(model, idx[:, 0], idx[:, 1])))
     else:
         pos = model.positions_
@@ -640,24 +638,13 @@ def _run_tasks(tasks: Sequence[Task], workers: int, progress: Progress | None) -
             done += 1
             report(t)
     else:
-        # Children inherit the environment at spawn: one numba/BLAS thread each.
-        saved = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
-        os.environ.update({"OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"})
-        try:
-            with ProcessPoolExecutor(
-                max_workers=workers, mp_context=get_context("spawn"), initializer=_limit_threads
-            ) as pool:
-                futures = {pool.submit(run_task, t): t for t in order}
-                for fut in as_completed(futures):
-                    rows.extend(fut.result())
-                    done += 1
-                    report(futures[fut])
-        finally:
-            for var, value in saved.items():
-                if value is None:
-                    os.environ.pop(var, None)
-                else:
-                    os.environ[var] = value
+        # Spawned workers with one numba/BLAS thread each, as the tool's batch and training.
+        with single_thread_env(), process_pool(workers) as pool:
+            futures = {pool.submit(run_task, t): t for t in order}
+            for fut in as_completed(futures):
+                rows.extend(fut.result())
+                done += 1
+                report(futures[fut])
     df = pd.DataFrame(rows, columns=list(COLUMNS))
     return df.sort_values(["experiment", "method", "layout", "x", "setting", "mode", "repeat"])
 

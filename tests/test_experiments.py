@@ -89,6 +89,10 @@ def test_plan_sizes_and_errors() -> None:
         ex.run_experiment("sizes")
     with pytest.raises(ValueError, match="Unknown limit"):
         ex.limit_for("square")
+    with pytest.raises(
+        ValueError, match="Unknown default mode 'boundary'; expected one of 'local'"
+    ):
+        ex.plan("nodes", repeats=1, default_mode="boundary")
 
 
 def test_limits_are_what_they_say() -> None:
@@ -178,3 +182,20 @@ def test_progress_and_single_process(tmp_path) -> None:
     df = ex._run_tasks(tasks, 1, lambda *a: calls.append(a))
     assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
     assert len(df) == 3 and set(df["mode"]) == {"fit"}
+
+
+def test_cli_says_when_the_lab_bench_is_missing(tmp_path, monkeypatch) -> None:
+    """Installed from a wheel there is no lab/ beside the package: one line and exit 2."""
+    import sys
+
+    from typer.testing import CliRunner
+
+    from mocap_clean.cli import app
+
+    monkeypatch.setitem(sys.modules, "lab.experiments", None)  # the import fails as without lab/
+    res = CliRunner().invoke(app, ["experiment", "nodes", "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2
+    assert res.stderr.strip().splitlines() == [
+        "error: the experiment command runs from a source checkout of mocap-clean: lab/ not found"
+    ]
+    assert not (tmp_path / "x").exists()

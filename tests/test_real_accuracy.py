@@ -1,10 +1,10 @@
 """Cleanup accuracy on real captures: the default cleanup against the paper's mode and a baseline.
 
-Per pair (``lab/evaluation.py``, :data:`REAL_PAIRS`): train a default-mode model set,
+Per pair (``lab/evaluation.py``, :data:`REAL_PAIRS`): train a local-method model set,
 inject corruptions into ~2 % of the test take's cells (single-frame flips, runs of 5–40 frames rotated
 by a constant offset, small 20–40° excursions), clean, and score — in the same run — the paper's mode
-and the default mode (each with and without temporal evidence) and the nearest-training-frame
-baseline. The default cleanup (default mode + temporal evidence) must reach recall ≥ 0.95 at ≤ 2 % of
+and the local method (each with and without temporal evidence) and the nearest-training-frame
+baseline. The default cleanup (local method + temporal evidence) must reach recall ≥ 0.95 at ≤ 2 % of
 clean cells flagged invalid (novel cells are not invalid), with ≥ 95 % of its corrected cells nearer
 the original than the corruption, and beat the baseline, on every pair; and on the takes without
 corruptions (the test take and the training takes) it must flag almost nothing. The table is printed (run with ``-s``);
@@ -34,15 +34,12 @@ MIN_RECALL = 0.95
 MAX_CLEAN_FLAG_PCT = 2.0
 MIN_CLOSER_PCT = 95.0
 #: The same models on the takes without corruptions (test take, training takes and
-#: ``EXTRA_CLEAN_TAKES``): every flagged cell is a false flag. Measured 0.000 % on every take of
-#: every pair (``--real``); the bound leaves room for a slightly tighter region test, not for a
-#: rule that flags clean motion (a two-pass jump rule flagged 3.86 % of games105_run_forward).
+#: ``EXTRA_CLEAN_TAKES``): every flagged cell is a false flag. Room for a slightly tighter region
+#: test, not for a rule that flags clean motion (docs/tuning.md, "Real-capture accuracy bounds").
 MAX_CLEAN_TAKE_FLAG_PCT = 0.2
 
 #: Where the recall goal is not reached at corruption seed 0, what is (asserted, so a regression
-#: fails). None now: pig_sample09 (Plug-in-Gait, 60 Hz, 76–100 training frames per joint) reached
-#: 0.933 while ±0.5 s leave-out blocks held two thirds of its training half (ε 4.7–51°); blocks
-#: now span at most rigidmap.boundary.LEAVE_OUT_MAX_SHARE of their take: 1.000 on seeds 0–19.
+#: fails); every pair reaches it (docs/tuning.md, "Real-capture accuracy bounds").
 REACHED_RECALL: dict[str, float] = {}
 
 
@@ -68,7 +65,7 @@ def pair_rows(trained) -> dict[str, dict]:
 
 
 def test_default_cleanup_reaches_the_goals(pair_rows) -> None:
-    row = pair_rows["default+t"]
+    row = pair_rows["local+t"]
     assert row["corrupted"] >= 0.015 * row["cells"]  # about 2 % of the cells were corrupted
     goal = REACHED_RECALL.get(row["pair"], MIN_RECALL)
     if row["recall"] < MIN_RECALL:
@@ -79,14 +76,14 @@ def test_default_cleanup_reaches_the_goals(pair_rows) -> None:
 
 
 def test_default_cleanup_beats_the_baseline(pair_rows) -> None:
-    ours, base = pair_rows["default+t"], pair_rows["baseline"]
+    ours, base = pair_rows["local+t"], pair_rows["baseline"]
     # Better on both axes, or far fewer false flags at (almost) the same recall.
     assert ours["clean_flag"] <= base["clean_flag"], (ours, base)
     assert ours["recall"] >= base["recall"] - 0.01, (ours, base)
 
 
 def test_temporal_evidence_turns_false_flags_into_novelty(pair_rows) -> None:
-    for mode in ("paper", "default"):
+    for mode in ("paper", "local"):
         plain, temporal = pair_rows[mode], pair_rows[f"{mode}+t"]
         assert plain["novel"] == 0.0
         assert temporal["clean_flag"] <= plain["clean_flag"]
