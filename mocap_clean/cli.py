@@ -13,6 +13,7 @@ at its end) and decorate it with ``@command()``; it gets the same error handling
 
 from __future__ import annotations
 
+import enum
 import functools
 import json
 import math
@@ -24,7 +25,12 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from . import __version__
+from .engines import Engine
 from .errors import ConfigError, MocapError
+from .io import READERS, read_motion
+
+# The commands import the modules they run (batch, pipeline, reports) and rich inside their
+# bodies: those pull in pandas, pyarrow and the estimators' kernels, which `--help` never needs.
 
 __all__ = ["EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "app", "command"]
 
@@ -141,8 +147,6 @@ def _parse_value(text: str) -> Any:
 
 def _read_options(items: Sequence[str] | None, *, typed: bool = True) -> dict[str, dict[str, Any]]:
     """``--read-option c3d.kind=angles`` → ``{".c3d": {"kind": "angles"}}`` (``""`` key untyped)."""
-    from .io import READERS
-
     out: dict[str, dict[str, Any]] = {}
     for item in items or ():
         key, sep, value = item.partition("=")
@@ -166,6 +170,15 @@ def _read_options(items: Sequence[str] | None, *, typed: bool = True) -> dict[st
     return out
 
 
+class Method(enum.StrEnum):
+    """The maps' method (:data:`mocap_clean.models.METHODS`)."""
+
+    LOCAL = "local"  # the local boundary with temporal evidence, the default
+    PAPER = "paper"  # the published method
+    DEFAULT = "default"  # the old name of "local", still accepted
+
+
+# Options shared by several commands.
 ReadOption = Annotated[
     list[str] | None,
     typer.Option(
@@ -174,6 +187,21 @@ ReadOption = Annotated[
     ),
 ]
 JsonFlag = Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")]
+JointsOption = Annotated[
+    list[str] | None, typer.Option("--joints", help="Only these joints (repeat or comma-separate).")
+]
+OverwriteFlag = Annotated[
+    bool,
+    typer.Option(
+        "--overwrite", help="Replace existing outputs (model folder, files) made some other way."
+    ),
+]
+DryRunFlag = Annotated[
+    bool, typer.Option("--dry-run", help="Say what would be done; write nothing.")
+]
+ForceFlag = Annotated[
+    bool, typer.Option("--force", help="Redo the work even when its outputs are up to date.")
+]
 
 
 # -------------------------------------------------------------------------------- inspect
@@ -184,8 +212,6 @@ def inspect(
     read_option: ReadOption = None,
 ) -> None:
     """Describe a motion file: skeleton, frames, frame rate, gaps."""
-    from .io import read_motion
-
     options = _read_options(read_option, typed=False)
     merged = {**options.get("", {}), **options.get(file.suffix.lower(), {})}
     motion = read_motion(file, **merged)
@@ -227,15 +253,13 @@ def train(
     inputs: Annotated[list[Path], typer.Argument(help="Files and/or folders of good takes.")],
     out: Annotated[Path, typer.Option("--out", help="The model folder to write.")],
     method: Annotated[
-        str,
+        Method,
         typer.Option(
-            help='Test/correction mode of the maps: "default" (the project\'s mode) or "paper" '
-            "(the published method)."
+            help='The maps\' method: "local" (the local boundary, the default) or "paper" (the '
+            'published method); "default" is the old name of "local".'
         ),
-    ] = "default",
-    joints: Annotated[
-        list[str] | None, typer.Option(help="Joints to model (repeat or comma-separate).")
-    ] = None,
+    ] = Method.LOCAL,
+    joints: JointsOption = None,
     exclude: Annotated[
         list[str] | None, typer.Option(help="Joints not to model (repeat or comma-separate).")
     ] = None,
@@ -249,12 +273,8 @@ def train(
     jobs: Annotated[
         int | None, typer.Option(help="Joints trained at once (default one per CPU).")
     ] = None,
-    overwrite: Annotated[
-        bool, typer.Option("--overwrite", help="Replace an existing model folder.")
-    ] = False,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Check the inputs; train nothing.")
-    ] = False,
+    overwrite: OverwriteFlag = False,
+    dry_run: DryRunFlag = False,
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
 ) -> None:
@@ -273,7 +293,7 @@ def train(
         out,
         joints=_split(joints),
         exclude=_split(exclude) or (),
-        method=method,
+        method=method.value,
         max_patterns=max_patterns,
         seed=seed,
         map_params=params,
@@ -311,23 +331,17 @@ def clean(
     model: Annotated[Path, typer.Option("--model", help="A model folder from `train`.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder: cleaned files + reports.")],
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
-    engine: Annotated[str, typer.Option(help="process (local pool) or dask.")] = "process",
+    engine: Annotated[
+        Engine, typer.Option(help="process (a local pool) or dask (a Dask cluster).")
+    ] = Engine.PROCESS,
     scheduler: Annotated[
         str | None, typer.Option(help="Dask scheduler address (tcp://host:port).")
     ] = None,
     halvings: Annotated[int, typer.Option(help="Halvings of the dichotomic correction.")] = 20,
-    joints: Annotated[
-        list[str] | None, typer.Option(help="Clean only these joints (repeat or comma-separate).")
-    ] = None,
-    force: Annotated[
-        bool, typer.Option("--force", help="Clean files that are up to date too.")
-    ] = False,
-    overwrite: Annotated[
-        bool, typer.Option("--overwrite", help="Replace existing output files.")
-    ] = False,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Say what would be done; write nothing.")
-    ] = False,
+    joints: JointsOption = None,
+    force: ForceFlag = False,
+    overwrite: OverwriteFlag = False,
+    dry_run: DryRunFlag = False,
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
 ) -> None:
@@ -339,7 +353,7 @@ def clean(
         model,
         out,
         workers=workers,
-        engine=engine,
+        engine=engine.value,
         scheduler=scheduler,
         force=force,
         dry_run=dry_run,
@@ -387,7 +401,7 @@ def report(
     json_out: JsonFlag = False,
 ) -> None:
     """Summarise the reports of an output folder (and plot them with --plots)."""
-    from .reports import plot_reports, print_summary, read_reports
+    from .reports import STATUS_FAILED, plot_reports, print_summary, read_reports
 
     tables = read_reports(out_dir)
     written: list[Path] = []
@@ -399,7 +413,7 @@ def report(
         written = plot_reports(out_dir, plots, models=model, overwrite=True, reports=tables)
     manifest = tables.get("manifest")
     frames = tables.get("frames")
-    failed = int((manifest["status"] == "failed").sum()) if manifest is not None else 0
+    failed = int((manifest["status"] == STATUS_FAILED).sum()) if manifest is not None else 0
     unresolved = int(frames["unresolved"].sum()) if frames is not None else 0
     if json_out:
         summary = tables.get("summary")
@@ -425,15 +439,9 @@ def report(
 @command()
 def run(
     pipeline: Annotated[Path, typer.Argument(help="A pipeline TOML file (see pipelines/).")],
-    overwrite: Annotated[
-        bool, typer.Option("--overwrite", help="Replace a model or outputs made some other way.")
-    ] = False,
-    force: Annotated[
-        bool, typer.Option("--force", help="Train and clean again even if up to date.")
-    ] = False,
-    dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Say what would be done; write nothing.")
-    ] = False,
+    overwrite: OverwriteFlag = False,
+    force: ForceFlag = False,
+    dry_run: DryRunFlag = False,
     json_out: JsonFlag = False,
 ) -> None:
     """Run a pipeline file: train, clean, report. Paths in the file are relative to it."""

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from os import PathLike
 
-__all__ = ["ConfigError", "MocapError", "ModelError", "ParseError", "SkeletonMismatchError"]
+__all__ = [
+    "ConfigError",
+    "MocapError",
+    "ModelError",
+    "ParseError",
+    "SkeletonMismatchError",
+    "one_line",
+]
 
 
 class MocapError(ValueError):
@@ -70,3 +77,9 @@ class ModelError(MocapError):
 
 class ConfigError(MocapError):
     """A bad option, pipeline file or segment tree."""
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (its type's name when the message is empty)."""
+    text = str(exc).strip() or type(exc).__name__
+    return " ".join(text.split())

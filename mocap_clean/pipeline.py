@@ -9,7 +9,7 @@ pipeline does at least one of train and clean)::
     [train]
     inputs = ["../fixtures/train"]  # files and/or folders (recursive)
     model = "../out/model"          # the model folder written
-    method = "default"              # "default" (the project's mode) or "paper" (the published one)
+    method = "local"                # "local" (the local boundary, the default) or "paper"
     joints = []                     # joints to model (default: all but the root)
     exclude = []                    # joints not to model
     exclude_root = true
@@ -48,11 +48,17 @@ import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from .batch import ENGINES, BatchResult, clean_batch, discover_inputs, file_sha256
+from .batch import ENGINES, BatchResult, clean_batch
 from .errors import ConfigError, ModelError
-from .io import READERS
+from .io import READERS, normalise_read_options, read_motion
+from .io.atomic import check_not_input
+from .io.discovery import InputFile, discover_inputs
+from .io.hashing import file_sha256
+from .models import MANIFEST_NAME, METHODS, ModelSet, build_map, canonical_method
+from .progress import FileProgress, JointProgress
+from .reports import STATUS_CLEANED, STATUS_PLANNED, STATUS_SKIPPED, plot_reports, print_summary
 
 __all__ = [
     "CleanStep",
@@ -117,36 +123,31 @@ class TrainResult:
 
 
 def map_parameter_names() -> list[str]:
-    """Keyword parameters of :class:`rigidmap.RigidMap` a model may set (``method`` and ``seed``
-    are set per model set, not per map)."""
-    from rigidmap import RigidMap
+    """Keyword parameters of :class:`rigidmap.RigidMap` a model may set (``seed`` is set per
+    model set, the ``boundary`` by the method)."""
+    from rigidmap import RigidMap  # imported here: the estimators load numba kernels
 
     names = [
         p.name
         for p in inspect.signature(RigidMap).parameters.values()
         if p.kind is inspect.Parameter.KEYWORD_ONLY
     ]
-    return [n for n in names if n not in ("method", "seed")]
+    return [n for n in names if n not in ("method", "seed", "boundary")]
 
 
 def _check_map_parameters(params: Mapping[str, Any], method: str) -> None:
     """Build one map with these parameters: a bad value fails here, before any file is read."""
-    from rigidmap import RigidMap
-
     try:
-        RigidMap(**params, method=method)
+        build_map(method, **params)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad map parameters: {' '.join(str(exc).split())}") from None
 
 
 def _read_all(
-    files: Sequence[Any], read_options: Mapping[str, Mapping[str, Any]], progress: bool
+    files: Sequence[InputFile], read_options: Mapping[str, Mapping[str, Any]], progress: bool
 ) -> list[Any]:
-    from .batch import _Progress
-    from .io import read_motion
-
     motions = []
-    with _Progress(progress and len(files) > 1, len(files), "reading") as bar:
+    with FileProgress(progress and len(files) > 1, len(files), "reading") as bar:
         for f in files:
             motions.append(read_motion(f.path, **dict(read_options.get(f.path.suffix.lower(), {}))))
             bar.advance(f.label)
@@ -209,8 +210,6 @@ def _training_settings(
 
 def _model_is_up_to_date(model_dir: Path, hashes: Sequence[str], settings: Mapping[str, Any]):
     """The existing model when it was trained on exactly these files with these settings."""
-    from .models import MANIFEST_NAME, ModelSet
-
     if not (model_dir / MANIFEST_NAME).is_file():
         return None
     try:
@@ -224,7 +223,7 @@ def _model_is_up_to_date(model_dir: Path, hashes: Sequence[str], settings: Mappi
         training.get("joints"),
         training.get("exclude_root", True),
         training.get("max_patterns", -1),
-        training.get("method", ""),
+        _stored_method(training.get("method", "")),
         training.get("seed", -1),
         training.get("map_params", {}),
     )
@@ -240,7 +239,7 @@ def train_model(
     joints: Sequence[str] | None = None,
     exclude: Sequence[str] = (),
     exclude_root: bool = True,
-    method: str = "default",
+    method: str = "local",
     max_patterns: int = 20_000,
     seed: int = 0,
     map_params: Mapping[str, Any] | None = None,
@@ -263,7 +262,10 @@ def train_model(
     joints, exclude : sequence of str
         Model exactly ``joints`` (default all, without the root when ``exclude_root``), minus
         ``exclude``.
-    method, max_patterns, seed
+    method : {"local", "paper"}
+        The maps' method (``"default"`` is read as ``"local"``); with ``max_patterns`` and
+        ``seed``, passed to :meth:`ModelSet.train`.
+    max_patterns, seed
         Passed to :meth:`ModelSet.train`.
     map_params : mapping, optional
         :class:`rigidmap.RigidMap` parameters (``layout``, ``n_nodes``, ``max_epochs``, ...).
@@ -285,12 +287,10 @@ def train_model(
         For a missing or unreadable input, skeletons that differ, bad parameters, or an existing
         model folder without ``overwrite``.
     """
-    from .batch import _normalise_read_options
-    from .io.atomic import check_not_input
-
     t0 = time.perf_counter()
     target = Path(model_dir)
-    options = _normalise_read_options(read_options)
+    method = canonical_method(method)
+    options = normalise_read_options(read_options)
     params = dict(map_params or {})
     allowed = map_parameter_names()
     unknown = [k for k in params if k not in allowed]
@@ -327,9 +327,7 @@ def train_model(
             file=target,
         )
 
-    from .models import ModelSet
-
-    with _JointProgress(progress) as bar:
+    with JointProgress(progress) as bar:
         models = ModelSet.train(
             motions,
             joints=chosen,
@@ -346,47 +344,12 @@ def train_model(
     return TrainResult(target, models, "trained", labels, time.perf_counter() - t0)
 
 
-class _JointProgress:
-    """A rich bar for training, fed by ModelSet.train's ``progress(done, total, joint)``."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self.bar: Any = None
-        self.task: Any = None
-
-    def __enter__(self) -> _JointProgress:
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-            self.bar = Progress(
-                TextColumn("[bold]training"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("{task.fields[joint]}"),
-                console=Console(stderr=True),
-            )
-            self.bar.start()
-        return self
-
-    def callback(self, done: int, total: int, joint: str) -> None:
-        if self.bar is None:
-            return
-        if self.task is None:
-            self.task = self.bar.add_task("training", total=total, joint="")
-        self.bar.update(self.task, completed=done, total=total, joint=joint)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.bar is not None:
-            self.bar.stop()
-
-
 # ---------------------------------------------------------------------------- pipeline file
 @dataclass
 class TrainStep:
     inputs: list[Path]
     model: Path
-    method: str = "default"
+    method: str = "local"
     joints: list[str] | None = None
     exclude: list[str] = field(default_factory=list)
     exclude_root: bool = True
@@ -436,7 +399,7 @@ class _Table:
         self.data: dict[str, Any] = data
         self.used: set[str] = set()
 
-    def fail(self, key: str | None, message: str) -> None:
+    def fail(self, key: str | None, message: str) -> NoReturn:
         where = f"[{self.name}]" + (f" {key}" if key else "")
         raise ConfigError(f"{where}: {message}", file=self.file)
 
@@ -501,6 +464,24 @@ def _rel(path: Path) -> Path:
     return Path(os.path.normpath(path))
 
 
+def _method(table: _Table) -> str:
+    """``method`` of ``[train]``: one of :data:`~mocap_clean.models.METHODS` (``"default"``, the
+    old name of ``"local"``, is read as it)."""
+    value = table.string("method", "local")
+    try:
+        return canonical_method(value)
+    except ConfigError:
+        table.fail("method", f"expected one of {', '.join(METHODS)}, got {value!r}")
+
+
+def _stored_method(value: Any) -> Any:
+    """A method name as an earlier model manifest recorded it, under its current name."""
+    try:
+        return canonical_method(str(value))
+    except ConfigError:
+        return value
+
+
 def load_pipeline(path: str | os.PathLike[str]) -> Pipeline:
     """Read and validate a pipeline file (schema in the module docstring).
 
@@ -527,77 +508,90 @@ def load_pipeline(path: str | os.PathLike[str]) -> Pipeline:
     if "train" not in data and "clean" not in data:
         raise ConfigError("a pipeline needs a [train] or a [clean] section", file=p)
 
-    read_options: dict[str, dict[str, Any]] = {}
-    if "read" in data:
-        table = _Table(p, "read", data["read"])
-        for key, value in table.data.items():
-            suffix = "." + key.lower().lstrip(".")
-            if suffix not in READERS:
-                table.fail(key, f"unknown file type (expected one of {', '.join(sorted(READERS))})")
-            if not isinstance(value, dict):
-                table.fail(key, f"expected a table of reader options, got {value!r}")
-            opts = dict(value)
-            for name in _PATH_OPTIONS:
-                if isinstance(opts.get(name), str) and opts[name].lower().endswith(".toml"):
-                    opts[name] = str(_rel(p.parent / opts[name]))
-            read_options[suffix] = opts
-
-    train = None
-    if "train" in data:
-        t = _Table(p, "train", data["train"])
-        map_table = _Table(p, "train.map", t.data.get("map", {}))
-        allowed = map_parameter_names()
-        for key in map_table.data:
-            if key not in allowed:
-                map_table.fail(key, f"unknown map parameter (expected one of {', '.join(allowed)})")
-        train = TrainStep(
-            inputs=[_rel(x) for x in t.paths("inputs")],
-            model=_rel(t.path("model")),
-            method=t.string("method", "default"),
-            joints=t.strings("joints") or None,
-            exclude=t.strings("exclude") or [],
-            exclude_root=t.boolean("exclude_root", True),
-            max_patterns=t.integer("max_patterns", 20_000, 1),
-            seed=t.integer("seed", 0, 0),
-            jobs=t.integer("jobs", 0, 0) or None,
-            map_params=dict(map_table.data),
-        )
-        t.done(subtables=("map",))
-
-    clean = None
-    if "clean" in data:
-        c = _Table(p, "clean", data["clean"])
-        model = c.path("model", None)
-        if model is None and train is None:
-            c.fail("model", "is required when the pipeline has no [train] section")
-        if model is not None and train is not None:
-            c.fail("model", "is set by [train] model; remove it from [clean]")
-        clean = CleanStep(
-            inputs=[_rel(x) for x in c.paths("inputs")],
-            out=_rel(c.path("out")),
-            model=_rel(model) if model is not None else train.model,  # type: ignore[union-attr]
-            workers=c.integer("workers", 2, 1),
-            engine=c.string("engine", "process", choices=ENGINES),
-            scheduler=c.string("scheduler", None),
-            halvings=c.integer("halvings", 20, 0),
-            joints=c.strings("joints") or None,
-        )
-        if clean.scheduler is not None and clean.engine != "dask":
-            c.fail("scheduler", 'needs engine = "dask"')
-        c.done()
-
+    read_options = _read_section(p, data["read"]) if "read" in data else {}
+    train = _train_section(p, data["train"]) if "train" in data else None
+    clean = _clean_section(p, data["clean"], train) if "clean" in data else None
     report = None
     if "report" in data:
-        r = _Table(p, "report", data["report"])
-        if clean is None:
-            r.fail(None, "needs a [clean] section (the reports are written by the clean step)")
-        plots_dir = r.path("plots_dir", None)
-        report = ReportStep(
-            plots=r.boolean("plots", False),
-            plots_dir=_rel(plots_dir) if plots_dir is not None else None,
-        )
-        r.done()
+        report = _report_section(p, data["report"], clean)
     return Pipeline(path=p, train=train, clean=clean, report=report, read_options=read_options)
+
+
+def _read_section(p: Path, data: Any) -> dict[str, dict[str, Any]]:
+    """``[read]``: reader options per file type (paths to segment trees resolved)."""
+    read_options: dict[str, dict[str, Any]] = {}
+    table = _Table(p, "read", data)
+    for key, value in table.data.items():
+        suffix = "." + key.lower().lstrip(".")
+        if suffix not in READERS:
+            table.fail(key, f"unknown file type (expected one of {', '.join(sorted(READERS))})")
+        if not isinstance(value, dict):
+            table.fail(key, f"expected a table of reader options, got {value!r}")
+        opts = dict(value)
+        for name in _PATH_OPTIONS:
+            if isinstance(opts.get(name), str) and opts[name].lower().endswith(".toml"):
+                opts[name] = str(_rel(p.parent / opts[name]))
+        read_options[suffix] = opts
+    return read_options
+
+
+def _train_section(p: Path, data: Any) -> TrainStep:
+    t = _Table(p, "train", data)
+    map_table = _Table(p, "train.map", t.data.get("map", {}))
+    allowed = map_parameter_names()
+    for key in map_table.data:
+        if key not in allowed:
+            map_table.fail(key, f"unknown map parameter (expected one of {', '.join(allowed)})")
+    train = TrainStep(
+        inputs=[_rel(x) for x in t.paths("inputs")],
+        model=_rel(t.path("model")),
+        method=_method(t),
+        joints=t.strings("joints") or None,
+        exclude=t.strings("exclude") or [],
+        exclude_root=t.boolean("exclude_root", True),
+        max_patterns=t.integer("max_patterns", 20_000, 1),
+        seed=t.integer("seed", 0, 0),
+        jobs=t.integer("jobs", 0, 0) or None,
+        map_params=dict(map_table.data),
+    )
+    t.done(subtables=("map",))
+    return train
+
+
+def _clean_section(p: Path, data: Any, train: TrainStep | None) -> CleanStep:
+    c = _Table(p, "clean", data)
+    model = c.path("model", None)
+    if model is None and train is None:
+        c.fail("model", "is required when the pipeline has no [train] section")
+    if model is not None and train is not None:
+        c.fail("model", "is set by [train] model; remove it from [clean]")
+    clean = CleanStep(
+        inputs=[_rel(x) for x in c.paths("inputs")],
+        out=_rel(c.path("out")),
+        model=_rel(model) if model is not None else train.model,  # type: ignore[union-attr]
+        workers=c.integer("workers", 2, 1),
+        engine=c.string("engine", "process", choices=ENGINES),
+        scheduler=c.string("scheduler", None),
+        halvings=c.integer("halvings", 20, 0),
+        joints=c.strings("joints") or None,
+    )
+    if clean.scheduler is not None and clean.engine != "dask":
+        c.fail("scheduler", 'needs engine = "dask"')
+    c.done()
+    return clean
+
+
+def _report_section(p: Path, data: Any, clean: CleanStep | None) -> ReportStep:
+    r = _Table(p, "report", data)
+    if clean is None:
+        r.fail(None, "needs a [clean] section (the reports are written by the clean step)")
+    plots_dir = r.path("plots_dir", None)
+    report = ReportStep(
+        plots=r.boolean("plots", False),
+        plots_dir=_rel(plots_dir) if plots_dir is not None else None,
+    )
+    r.done()
+    return report
 
 
 # ------------------------------------------------------------------------------- running
@@ -714,17 +708,16 @@ def run_pipeline(
         )
         b = result.clean
         say(
-            f"cleaned into {c.out}: {b.count('ok')} cleaned, {b.count('skipped')} up to date, "
-            f"{b.n_failed} failed, {b.count('planned')} planned; "
+            f"cleaned into {c.out}: {b.count(STATUS_CLEANED)} cleaned, "
+            f"{b.count(STATUS_SKIPPED)} up to date, {b.n_failed} failed, "
+            f"{b.count(STATUS_PLANNED)} planned; "
             f"{b.n_corrected} cells corrected, {b.n_unresolved} unresolved"
         )
     if pipe.report is not None and pipe.clean is not None and not dry_run:
-        from .reports import plot_reports, print_summary
-
         if console is not None:
             print_summary(pipe.clean.out, console)
         if pipe.report.plots:
-            try:
+            try:  # only to say early that the plot extra is missing
                 import matplotlib  # noqa: F401
             except ImportError:
                 raise ConfigError(

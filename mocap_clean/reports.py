@@ -19,16 +19,25 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rigidmap import quaternion as Q
+
 from . import __version__
 from .errors import MocapError
+from .io import read_motion
 from .io.atomic import atomic_path
+from .models import ModelSet
 
 __all__ = [
     "FRAMES_COLUMNS",
     "MANIFEST_COLUMNS",
+    "MANIFEST_STATUSES",
     "QUATERNION_CONVENTION",
     "REPORT_FILES",
     "SCHEMAS",
+    "STATUS_CLEANED",
+    "STATUS_FAILED",
+    "STATUS_PLANNED",
+    "STATUS_SKIPPED",
     "SUMMARY_COLUMNS",
     "plot_reports",
     "print_summary",
@@ -100,7 +109,14 @@ SUMMARY_COLUMNS: list[str] = SCHEMAS["summary"].names
 MANIFEST_COLUMNS: list[str] = SCHEMAS["manifest"].names
 #: kind → file name inside an output folder
 REPORT_FILES: dict[str, str] = {k: f"{k}.parquet" for k in SCHEMAS}
-MANIFEST_STATUSES = ("ok", "failed", "skipped")
+
+#: manifest ``status`` values
+STATUS_CLEANED = "ok"
+STATUS_SKIPPED = "skipped"
+STATUS_FAILED = "failed"
+STATUS_PLANNED = "planned"  # dry run: would be cleaned
+#: the statuses :func:`print_summary` counts, in its order
+MANIFEST_STATUSES = (STATUS_CLEANED, STATUS_FAILED, STATUS_SKIPPED)
 
 _UNITS = {
     "frames": {"distance": "degrees", "threshold": "degrees", "correction_deg": "degrees"},
@@ -116,7 +132,7 @@ _UNITS = {
 
 # ------------------------------------------------------------------------------------ summary
 def summarize(
-    frames: pd.DataFrame, node_coverage: Mapping[tuple[str, str], float] | None = None
+    frames: pd.DataFrame, coverage: Mapping[str, Mapping[str, float]] | None = None
 ) -> pd.DataFrame:
     """Per (file, joint) summary rows from a frames table.
 
@@ -124,9 +140,9 @@ def summarize(
     ----------
     frames : DataFrame
         Columns :data:`FRAMES_COLUMNS` (one or many files).
-    node_coverage : mapping of (file, joint) to float, optional
-        Map node coverage per file and joint; default ``frames.attrs["node_coverage"]`` when
-        :func:`mocap_clean.cleanup.clean` put it there, else NaN.
+    coverage : mapping of str to (mapping of str to float), optional
+        Map node coverage: file → joint → fraction (``CleanResult.coverage`` of each file);
+        NaN where missing.
 
     Returns
     -------
@@ -138,8 +154,7 @@ def summarize(
     missing = [c for c in FRAMES_COLUMNS if c not in frames.columns]
     if missing:
         raise ValueError(f"frames table lacks columns {missing}")
-    if node_coverage is None:
-        node_coverage = frames.attrs.get("node_coverage") or {}
+    coverage = coverage or {}
     gap = frames["gap"].to_numpy(bool)
     corrected = frames["corrected"].to_numpy(bool)
     work = pd.DataFrame(
@@ -171,7 +186,7 @@ def summarize(
         out[c] = out[c].fillna(0.0).astype("float64")
     out["node_coverage"] = np.array(
         [
-            float(node_coverage.get((f, j), math.nan))
+            float(coverage.get(f, {}).get(j, math.nan))
             for f, j in zip(out["file"], out["joint"], strict=True)
         ],
         dtype=np.float64,
@@ -214,7 +229,7 @@ def to_arrow(df: pd.DataFrame, kind: str) -> pa.Table:
     if missing:
         raise ValueError(f"{kind} table lacks columns {missing}")
     sel = df[schema.names]
-    sel.attrs = {}  # attrs (node coverage keyed by tuples) are not part of the report
+    sel.attrs = {}  # a caller's attrs are not part of the report (pyarrow would store them)
     try:
         table = pa.Table.from_pandas(sel, schema=schema, preserve_index=False)
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
@@ -321,97 +336,109 @@ def print_summary(
     reports : mapping of str to DataFrame, optional
         The tables of ``out_dir`` when the caller has already read them (:func:`read_reports`).
     """
-    from rich.table import Table
-
     if reports is None:
         reports = read_reports(out_dir)
     summary = _summary_of(reports)
     if summary is not None and len(summary):
-        per_file = summary.groupby("file", sort=False).agg(
-            joints=("joint", "size"),
-            frames=("frames", "max"),
-            invalid=("invalid", "sum"),
-            corrected=("corrected", "sum"),
-            unresolved=("unresolved", "sum"),
-            gaps=("gaps", "sum"),
-        )
-        t = Table(title=f"Cleaned files ({len(per_file)})")
-        t.add_column("file", overflow="fold")
-        for c in ("frames", "joints", "invalid", "corrected", "unresolved", "gaps"):
-            t.add_column(c, justify="right")
-        for r in per_file.itertuples():
-            f = r.Index
-            unres = f"[red]{r.unresolved}[/]" if r.unresolved else "0"
-            t.add_row(
-                str(f),
-                str(r.frames),
-                str(r.joints),
-                str(r.invalid),
-                str(r.corrected),
-                unres,
-                str(r.gaps),
-            )
-        if len(per_file) > 1:
-            t.add_row(
-                "[b]total[/]",
-                str(per_file.frames.sum()),
-                "",
-                str(per_file.invalid.sum()),
-                str(per_file.corrected.sum()),
-                str(per_file.unresolved.sum()),
-                str(per_file.gaps.sum()),
-            )
-        console.print(t)
-
-        per_joint = summary.groupby("joint", sort=False).agg(
-            frames=("frames", "sum"),
-            invalid=("invalid", "sum"),
-            corrected=("corrected", "sum"),
-            unresolved=("unresolved", "sum"),
-            max_correction_deg=("max_correction_deg", "max"),
-            threshold=("threshold", "first"),
-        )
-        per_joint = per_joint[per_joint.invalid > 0].sort_values("invalid", ascending=False)
-        if len(per_joint):
-            t = Table(title=f"Joints with the most invalid frames (top {min(top, len(per_joint))})")
-            t.add_column("joint")
-            for c in (
-                "invalid",
-                "% of frames",
-                "corrected",
-                "unresolved",
-                "max corr °",
-                "threshold °",
-            ):
-                t.add_column(c, justify="right")
-            for r in per_joint.head(top).itertuples():
-                pct = 100.0 * r.invalid / r.frames if r.frames else math.nan
-                t.add_row(
-                    str(r.Index),
-                    str(int(r.invalid)),
-                    f"{pct:.2f}",
-                    str(int(r.corrected)),
-                    str(int(r.unresolved)),
-                    f"{r.max_correction_deg:.1f}",
-                    f"{r.threshold:.2f}",
-                )
-            console.print(t)
-        else:
-            console.print("No invalid frames.")
+        console.print(_files_table(summary))
+        joints = _joints_table(summary, top)
+        console.print(joints if joints is not None else "No invalid frames.")
     manifest = reports.get("manifest")
     if manifest is not None and len(manifest):
         counts = manifest["status"].value_counts()
         console.print(
             "Files: " + ", ".join(f"{int(counts.get(s, 0))} {s}" for s in MANIFEST_STATUSES)
         )
-        failed = manifest[manifest["status"] == "failed"]
+        failed = manifest[manifest["status"] == STATUS_FAILED]
         if len(failed):
-            t = Table(title=f"Failed files ({len(failed)})")
-            t.add_column("file", overflow="fold")
-            t.add_column("error", overflow="fold")
-            for f, e in zip(failed["file"], failed["error"], strict=True):
-                t.add_row(str(f), str(e))
-            console.print(t)
+            console.print(_failed_table(failed))
+
+
+def _files_table(summary: pd.DataFrame) -> Any:
+    """Per file: frames, joints, invalid, corrected, unresolved and gap cells (a rich Table)."""
+    from rich.table import Table  # rich costs start-up time; tables are only built to print
+
+    per_file = summary.groupby("file", sort=False).agg(
+        joints=("joint", "size"),
+        frames=("frames", "max"),
+        invalid=("invalid", "sum"),
+        corrected=("corrected", "sum"),
+        unresolved=("unresolved", "sum"),
+        gaps=("gaps", "sum"),
+    )
+    t = Table(title=f"Cleaned files ({len(per_file)})")
+    t.add_column("file", overflow="fold")
+    for c in ("frames", "joints", "invalid", "corrected", "unresolved", "gaps"):
+        t.add_column(c, justify="right")
+    for r in per_file.itertuples():
+        f = r.Index
+        unres = f"[red]{r.unresolved}[/]" if r.unresolved else "0"
+        t.add_row(
+            str(f),
+            str(r.frames),
+            str(r.joints),
+            str(r.invalid),
+            str(r.corrected),
+            unres,
+            str(r.gaps),
+        )
+    if len(per_file) > 1:
+        t.add_row(
+            "[b]total[/]",
+            str(per_file.frames.sum()),
+            "",
+            str(per_file.invalid.sum()),
+            str(per_file.corrected.sum()),
+            str(per_file.unresolved.sum()),
+            str(per_file.gaps.sum()),
+        )
+    return t
+
+
+def _joints_table(summary: pd.DataFrame, top: int) -> Any:
+    """The ``top`` joints with the most invalid cells over all files (a rich Table), or None
+    when no cell is invalid."""
+    from rich.table import Table
+
+    per_joint = summary.groupby("joint", sort=False).agg(
+        frames=("frames", "sum"),
+        invalid=("invalid", "sum"),
+        corrected=("corrected", "sum"),
+        unresolved=("unresolved", "sum"),
+        max_correction_deg=("max_correction_deg", "max"),
+        threshold=("threshold", "first"),
+    )
+    per_joint = per_joint[per_joint.invalid > 0].sort_values("invalid", ascending=False)
+    if not len(per_joint):
+        return None
+    t = Table(title=f"Joints with the most invalid frames (top {min(top, len(per_joint))})")
+    t.add_column("joint")
+    for c in ("invalid", "% of frames", "corrected", "unresolved", "max corr °", "threshold °"):
+        t.add_column(c, justify="right")
+    for r in per_joint.head(top).itertuples():
+        pct = 100.0 * r.invalid / r.frames if r.frames else math.nan
+        t.add_row(
+            str(r.Index),
+            str(int(r.invalid)),
+            f"{pct:.2f}",
+            str(int(r.corrected)),
+            str(int(r.unresolved)),
+            f"{r.max_correction_deg:.1f}",
+            f"{r.threshold:.2f}",
+        )
+    return t
+
+
+def _failed_table(failed: pd.DataFrame) -> Any:
+    """The failed files and their errors (a rich Table)."""
+    from rich.table import Table
+
+    t = Table(title=f"Failed files ({len(failed)})")
+    t.add_column("file", overflow="fold")
+    t.add_column("error", overflow="fold")
+    for f, e in zip(failed["file"], failed["error"], strict=True):
+        t.add_row(str(f), str(e))
+    return t
 
 
 # ---------------------------------------------------------------------------------- plotting
@@ -443,8 +470,6 @@ def _lambert(v: np.ndarray, center: np.ndarray) -> np.ndarray:
 
 def _as_motion_map(motions: Any, files: Sequence[str]) -> dict[str, Any]:
     if motions is None:
-        from .io import read_motion
-
         out = {}
         for f in files:
             if Path(f).is_file():
@@ -456,6 +481,55 @@ def _as_motion_map(motions: Any, files: Sequence[str]) -> dict[str, Any]:
     if isinstance(motions, Mapping):
         return dict(motions)
     return {m.name: m for m in motions}
+
+
+def _sphere_panel(
+    fig: Any,
+    joint: str,
+    jm: Any,
+    jh: pd.DataFrame,
+    motion_map: Mapping[str, Any],
+    stride: Any,
+) -> None:
+    """The right panel of a joint's figure: the learned region and the corrected frames before
+    and after correction, as bone directions on an equal-area projection about the region."""
+    bx = fig.add_subplot(1, 2, 2)
+    m0 = next(iter(motion_map.values()), None)
+    j0 = m0.joint_index(joint) if m0 is not None else jm.index
+    bone = _bone_direction(m0, j0)
+    region = Q.rotate(np.asarray(jm.map.weights_), bone)
+    center = Q.rotate(jm.reference, bone)
+    p = _lambert(stride(region), center)
+    bx.plot(p[:, 0], p[:, 1], ".", color="0.6", ms=2, label="learned (map weights)")
+    before, after = [], []
+    for f in dict.fromkeys(jh["file"]):
+        m = motion_map.get(f)
+        if m is None:
+            continue
+        rows = jh[(jh["file"] == f) & jh["corrected"]]
+        fr = rows["frame"].to_numpy(np.int64)
+        fr = fr[fr < m.n_frames]
+        if not len(fr):
+            continue
+        x = jm.align(m.quaternions[fr, m.joint_index(joint)])
+        h = int(rows["halvings"].max()) if len(rows) else 20
+        res = jm.map.correct(x, halvings=max(h, 1))
+        before.append(Q.rotate(x, bone))
+        after.append(Q.rotate(np.asarray(res.quaternions), bone))
+    if before:
+        b = _lambert(stride(np.concatenate(before)), center)
+        a = _lambert(stride(np.concatenate(after)), center)
+        bx.plot(b[:, 0], b[:, 1], ".", color="tab:red", ms=3, label="before correction")
+        bx.plot(a[:, 0], a[:, 1], ".", color="tab:green", ms=3, label="after correction")
+    t = np.linspace(0, 2 * np.pi, 256)
+    bx.plot(2 * np.cos(t), 2 * np.sin(t), "k-", lw=0.5)
+    bx.set_aspect("equal")
+    bx.set_xlim(-2.05, 2.05)
+    bx.set_ylim(-2.05, 2.05)
+    bx.set_xticks([])
+    bx.set_yticks([])
+    bx.set_title(f"{joint}: bone direction (equal-area)")
+    bx.legend(fontsize=7, loc="lower right")
 
 
 def plot_reports(
@@ -511,16 +585,12 @@ def plot_reports(
         raise MocapError(
             "plots need matplotlib: install the plot extra (pip install 'mocap-clean[plot]')"
         ) from None
-    from rigidmap import quaternion as Q
-
     if reports is None:
         reports = read_reports(out_dir)
     if "frames" not in reports:
         raise MocapError("no frames.parquet: nothing to plot", file=out_dir)
     frames = reports["frames"]
-    if models is not None and not hasattr(models, "models"):
-        from .models import ModelSet
-
+    if models is not None and not isinstance(models, ModelSet):
         models = ModelSet.load(models)
     out = Path(plots_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -557,44 +627,7 @@ def plot_reports(
         if len(set(jh["file"])) <= 8:
             ax.legend(fontsize=7)
         if sphere:
-            jm = models[joint]
-            bx = fig.add_subplot(1, 2, 2)
-            m0 = next(iter(motion_map.values()), None)
-            j0 = m0.joint_index(joint) if m0 is not None else jm.index
-            bone = _bone_direction(m0, j0)
-            region = Q.rotate(np.asarray(jm.map.weights_), bone)
-            center = Q.rotate(jm.reference, bone)
-            p = _lambert(stride(region), center)
-            bx.plot(p[:, 0], p[:, 1], ".", color="0.6", ms=2, label="learned (map weights)")
-            before, after = [], []
-            for f in dict.fromkeys(jh["file"]):
-                m = motion_map.get(f)
-                if m is None:
-                    continue
-                rows = jh[(jh["file"] == f) & jh["corrected"]]
-                fr = rows["frame"].to_numpy(np.int64)
-                fr = fr[fr < m.n_frames]
-                if not len(fr):
-                    continue
-                x = jm.align(m.quaternions[fr, m.joint_index(joint)])
-                h = int(rows["halvings"].max()) if len(rows) else 20
-                res = jm.map.correct(x, halvings=max(h, 1))
-                before.append(Q.rotate(x, bone))
-                after.append(Q.rotate(np.asarray(res.quaternions), bone))
-            if before:
-                b = _lambert(stride(np.concatenate(before)), center)
-                a = _lambert(stride(np.concatenate(after)), center)
-                bx.plot(b[:, 0], b[:, 1], ".", color="tab:red", ms=3, label="before correction")
-                bx.plot(a[:, 0], a[:, 1], ".", color="tab:green", ms=3, label="after correction")
-            t = np.linspace(0, 2 * np.pi, 256)
-            bx.plot(2 * np.cos(t), 2 * np.sin(t), "k-", lw=0.5)
-            bx.set_aspect("equal")
-            bx.set_xlim(-2.05, 2.05)
-            bx.set_ylim(-2.05, 2.05)
-            bx.set_xticks([])
-            bx.set_yticks([])
-            bx.set_title(f"{joint}: bone direction (equal-area)")
-            bx.legend(fontsize=7, loc="lower right")
+            _sphere_panel(fig, joint, models[joint], jh, motion_map, stride)
         fig.tight_layout()
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in joint)
         target = out / f"{safe}.png"

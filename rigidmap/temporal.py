@@ -198,7 +198,6 @@ def excursions(
     step = np.degrees(Q.angle(xc[:-1], xc[1:]))
     frames = np.diff(rows)
     per = step / frames
-    m = per.size
     # Typical step around each step: the median of its neighbours on each side (itself
     # excluded), so a step is a jump only against the motion's own local speed.
     typical = np.nan_to_num(_nanmedian_rows(_windows(per, rule.step_neighbours)))
@@ -208,12 +207,47 @@ def excursions(
     cut = jump | (frames > 1)
     starts = np.flatnonzero(np.concatenate([[True], cut]))
     ends = np.concatenate([starts[1:] - 1, [n - 1]])
-    n_seg = starts.size
     left_jump = np.concatenate([[False], jump])[starts]
     right_jump = np.concatenate([jump, [False]])[ends]
     length = rows[ends] - rows[starts] + 1
     path = np.concatenate([[0.0], np.cumsum(step)])
     max_frames = rule.max_excursion_s / float(frame_time)
+    seg = np.arange(starts.size)
+    cand_i, cand_k, cand_back = _two_sided(
+        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong, max_frames, rule
+    )
+    # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
+    # segment across its jump.
+    longer_left = np.concatenate([[True], length[:-1] > length[1:]])
+    longer_right = np.concatenate([length[1:] > length[:-1], [True]])
+    one = (length <= max_frames) & (
+        (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
+    )
+    cand_i.append(seg[one])
+    cand_k.append(seg[one])
+    cand_back.append(np.zeros(int(one.sum()), dtype=bool))
+    ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
+    one_sided = np.arange(ci.size) >= ci.size - int(one.sum())
+    return _take(ci, ck, cb, one_sided, rows, starts, ends, left_jump, right_jump)
+
+
+def _two_sided(
+    xc: np.ndarray,
+    rows: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    left_jump: np.ndarray,
+    right_jump: np.ndarray,
+    path: np.ndarray,
+    step: np.ndarray,
+    tau: np.ndarray,
+    strong: np.ndarray,
+    max_frames: float,
+    rule: TemporalRule,
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """The two-sided candidates, by number of merged segments: first and last segment of each
+    and whether it jumps back (lists of arrays, one entry per merge count)."""
+    n, m, n_seg = xc.shape[0], step.size, starts.size
     # Two-sided: segments i..k (k - i < max_merge, joined by jumps) jumping out at i and back at k,
     # the frames on either side joining without them: angle(x_before, x_after) is at most the
     # run's own path plus the two allowed steps (a clean stretch between two glitches fails this).
@@ -245,21 +279,26 @@ def excursions(
         cand_i.append(seg[ok])
         cand_k.append(k[ok])
         cand_back.append(back[ok])
-    # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
-    # segment across its jump.
-    longer_left = np.concatenate([[True], length[:-1] > length[1:]])
-    longer_right = np.concatenate([length[1:] > length[:-1], [True]])
-    one = (length <= max_frames) & (
-        (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
-    )
-    cand_i.append(seg[one])
-    cand_k.append(seg[one])
-    cand_back.append(np.zeros(int(one.sum()), dtype=bool))
-    ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
+    return cand_i, cand_k, cand_back
+
+
+def _take(
+    ci: np.ndarray,
+    ck: np.ndarray,
+    cb: np.ndarray,
+    one_sided: np.ndarray,
+    rows: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    left_jump: np.ndarray,
+    right_jump: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Choose among the candidates (segments ``ci..ck``): the :func:`excursions` result."""
+    n, n_seg = int(rows.size), starts.size
+    group = np.full(n, -1, dtype=np.int64)
     # Two-sided candidates first (the stronger evidence), shortest first: the glitch itself, not a
     # stretch of motion around it; no overlaps, and each jump bounds one excursion at most (the
     # clean frame between two flips, or a stretch between two glitches, is not one itself).
-    one_sided = np.arange(ci.size) >= ci.size - int(one.sum())
     order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], one_sided))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs = [], [], []

@@ -15,16 +15,11 @@ from conftest import FIXTURES
 
 from mocap_clean import MocapError, read_motion
 from mocap_clean import batch as batch_mod
-from mocap_clean.batch import (
-    STATUS_CLEANED,
-    STATUS_FAILED,
-    STATUS_PLANNED,
-    STATUS_SKIPPED,
-    clean_batch,
-    discover_inputs,
-)
+from mocap_clean.batch import clean_batch
 from mocap_clean.errors import ConfigError
+from mocap_clean.io.discovery import discover_inputs
 from mocap_clean.pipeline import train_model
+from mocap_clean.reports import STATUS_CLEANED, STATUS_FAILED, STATUS_PLANNED, STATUS_SKIPPED
 
 SMALL_MAP = {"layout": "superfib", "n_nodes": 64, "max_epochs": 3}  # fast, not accurate
 
@@ -258,10 +253,10 @@ def test_dask_engine_runs_the_same_batch(tmp_path: Path, model_dir: Path) -> Non
     # the same cells and the same bytes as cleaning in this process
     models = ModelSet.load(model_dir)
     for p in good[:3]:
-        cleaned, table = clean(read_motion(p), models, file=str(p))
+        here = clean(read_motion(p), models, file=str(p))
         got = result.frames[result.frames["file"] == str(p)].reset_index(drop=True)
-        pd.testing.assert_frame_equal(got, table.reset_index(drop=True), check_dtype=False)
-        write_motion(cleaned, tmp_path / "ref.bvh", overwrite=True)
+        pd.testing.assert_frame_equal(got, here.frames.reset_index(drop=True), check_dtype=False)
+        write_motion(here.motion, tmp_path / "ref.bvh", overwrite=True)
         assert (out / p.name).read_bytes() == (tmp_path / "ref.bvh").read_bytes()
 
 

@@ -1,5 +1,6 @@
 """clean(): the frames table, untouched valid cells, gaps, unresolved corrections, joint subsets;
-the temporal rule (excursions that jump back, also inside the learned region)."""
+the temporal rule on local-method models (excursions that jump back, also inside the learned
+region)."""
 
 from __future__ import annotations
 
@@ -9,17 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mocap_clean import MocapError, ModelSet, Motion, SkeletonMismatchError, clean, cleanup
-from mocap_clean.cleanup import (
-    FRAMES_DTYPES,
-    STRONG_FACTOR,
-    STRONG_MIN_DEG,
-    excursions,
-    node_coverage,
-)
+from mocap_clean import MocapError, ModelSet, Motion, SkeletonMismatchError, clean
+from mocap_clean.cleanup import FRAMES_DTYPES, node_coverage
 from mocap_clean.models import set_threshold
 from mocap_clean.reports import FRAMES_COLUMNS, summarize
 from rigidmap import quaternion as Q
+from rigidmap.temporal import TemporalRule
 
 SMALL = {"n_nodes": 300, "max_epochs": 5}
 NAMES = ["Root", "Thigh", "Shin", "Foot"]
@@ -55,7 +51,7 @@ def corrupt(m: Motion, cells: dict[int, slice], angle_deg: float = 150.0) -> Mot
 
 def test_table_columns_dtypes_and_order(models):
     m = synth(120, 1)
-    _, table = clean(m, models)
+    table = clean(m, models).frames
     assert list(table.columns) == FRAMES_COLUMNS
     assert {c: str(t) for c, t in table.dtypes.items()} == FRAMES_DTYPES
     assert len(table) == m.n_frames * 3
@@ -66,14 +62,15 @@ def test_table_columns_dtypes_and_order(models):
     assert not table.novel.any()
     thr = {j: models[j].threshold_deg for j in models.joint_names}
     assert np.allclose(table.threshold, table.joint.map(thr))
-    _, labelled = clean(m, models, file="batch/take1.bvh")
+    labelled = clean(m, models, file="batch/take1.bvh").frames
     assert (labelled.file == "batch/take1.bvh").all()
 
 
 def test_valid_cells_bitwise_unchanged_and_invalid_corrected(models):
     m = synth(300, 2)
     bad = corrupt(m, {1: slice(40, 41), 2: slice(100, 130), 3: slice(200, 205)})
-    cleaned, table = clean(bad, models)
+    result = clean(bad, models)
+    cleaned, table = result.motion, result.frames
     flagged = np.zeros((bad.n_frames, bad.n_joints), dtype=bool)
     rows = table[table.corrected]
     flagged[rows.frame.to_numpy(), [NAMES.index(j) for j in rows.joint]] = True
@@ -111,7 +108,8 @@ def test_gaps_stay_gaps(models):
     valid[50:70, 2] = False
     valid[0, 1] = False  # masked but finite: still a gap, never tested
     gappy = Motion(NAMES, PARENTS, q, m.frame_time, valid=valid)
-    cleaned, table = clean(gappy, models)
+    result = clean(gappy, models)
+    cleaned, table = result.motion, result.frames
     g = table[table.gap]
     assert len(g) == 21
     assert set(zip(g.frame, g.joint, strict=True)) == {(0, "Thigh")} | {
@@ -138,7 +136,8 @@ def test_unresolved_is_marked_and_not_written(models):
     jm.map = copy.deepcopy(shin.map)
     set_threshold(jm.map, -1.0)
     strict.models["Shin"] = jm
-    cleaned, table = clean(m, strict)
+    result = clean(m, strict)
+    cleaned, table = result.motion, result.frames
     shin_rows = table[table.joint == "Shin"]
     assert shin_rows.unresolved.all()
     assert not shin_rows.corrected.any() and not shin_rows.valid.any()
@@ -151,7 +150,8 @@ def test_unresolved_is_marked_and_not_written(models):
 
 def test_joint_subset(models):
     m = corrupt(synth(100, 5), {1: slice(10, 12), 3: slice(10, 12)})
-    cleaned, table = clean(m, models, joints=["Foot"])
+    result = clean(m, models, joints=["Foot"])
+    cleaned, table = result.motion, result.frames
     assert set(table.joint) == {"Foot"}
     assert len(table) == 100
     assert not cleaned.changed[:, 1].any()
@@ -168,8 +168,9 @@ def test_aliases_rename_joints_of_the_take(models):
     other = Motion(names, PARENTS, m.quaternions, m.frame_time, path="other.bvh")
     with pytest.raises(SkeletonMismatchError, match=r"missing Shin; extra Knee"):
         clean(other, models)
-    cleaned, table = clean(other, models, aliases={"Knee": "Shin"})
-    _, expected = clean(m, models)
+    result = clean(other, models, aliases={"Knee": "Shin"})
+    cleaned, table = result.motion, result.frames
+    expected = clean(m, models).frames
     assert set(table.joint) == {"Thigh", "Shin", "Foot"}  # model names
     cols = [c for c in table.columns if c != "file"]
     assert table[cols].equals(expected[cols])
@@ -183,7 +184,8 @@ def test_aliases_rename_joints_of_the_take(models):
 
 def test_nothing_to_correct_returns_an_equal_copy(models):
     m = synth(800, 0)  # the training take itself
-    cleaned, table = clean(m, models)
+    result = clean(m, models)
+    cleaned, table = result.motion, result.frames
     assert table.valid.all() and not table.corrected.any()
     assert np.array_equal(cleaned.quaternions, m.quaternions)
     assert not cleaned.changed.any()
@@ -191,20 +193,22 @@ def test_nothing_to_correct_returns_an_equal_copy(models):
 
 def test_node_coverage(models):
     m = synth(300, 6)
-    _, table = clean(m, models)
-    cov = table.attrs["node_coverage"]
-    assert set(cov) == {("take6.bvh", j) for j in models.joint_names}
+    result = clean(m, models)
+    cov = result.coverage
+    assert set(cov) == set(models.joint_names)
     assert all(0.0 < v <= 1.0 for v in cov.values())
     assert node_coverage(m, models) == cov
-    s = summarize(table)
+    s = summarize(result.frames, {"take6.bvh": cov})
     assert (s.node_coverage > 0).all()
-    _, t2 = clean(m, models, coverage=False)
-    assert t2.attrs["node_coverage"] == {}
+    assert summarize(result.frames).node_coverage.isna().all()  # not given: NaN
+    assert clean(m, models, coverage=False).coverage == {}
+    assert result.frames.attrs == {}
 
 
 def test_empty_motion(models):
     m = Motion(NAMES, PARENTS, np.empty((0, 4, 4)), 0.01)
-    cleaned, table = clean(m, models)
+    result = clean(m, models)
+    cleaned, table = result.motion, result.frames
     assert len(table) == 0 and list(table.columns) == FRAMES_COLUMNS
     assert cleaned.n_frames == 0
     assert isinstance(table, pd.DataFrame)
@@ -215,13 +219,13 @@ def test_empty_motion(models):
 
 @pytest.fixture(scope="module")
 def default_models() -> ModelSet:
-    return ModelSet.train([synth(800, 0), synth(400, 5)], n_jobs=1, method="default", **SMALL)
+    return ModelSet.train([synth(800, 0), synth(400, 5)], n_jobs=1, method="local", **SMALL)
 
 
 def test_default_model_set_calibrates_by_take_blocks(default_models):
     entry = default_models.manifest["joints"]["Thigh"]
     cal = entry["calibration"]
-    assert entry["method"] == "default"
+    assert entry["method"] == "local"
     assert cal["leave_out"] == "±0.5 s within group" and cal["leave_out_s"] == 0.5
     assert cal["leave_out_block_max"] >= 100  # ±0.5 s at 100 Hz
     assert default_models["Thigh"].map.threshold_ == pytest.approx(cal["epsilon"])
@@ -236,8 +240,10 @@ def test_temporal_flip_and_run_corrected_smooth_novel_reported(default_models):
     ramp = np.deg2rad(70.0) * np.sin(np.linspace(0.0, np.pi, 120))
     q[150:270, 3] = Q.multiply(q[150:270, 3], Q.exp_map(np.outer(ramp, [0.0, 1.0, 0.0])))
     bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
-    cleaned, table = clean(bad, default_models)
-    assert table.attrs["temporal"]["jump_min_deg"] > 0
+    result = clean(bad, default_models)
+    cleaned, table = result.motion, result.frames
+    assert result.temporal["jump_min_deg"] == TemporalRule().jump_min_deg > 0
+    assert result.temporal["enabled"] == "local-method maps"
     cell = table.set_index(["frame", "joint"])
     assert cell.loc[(40, "Thigh"), "corrected"] and not cell.loc[(40, "Thigh"), "novel"]
     run = table[(table.joint == "Shin") & table.frame.between(100, 129)]
@@ -254,128 +260,31 @@ def test_temporal_flip_and_run_corrected_smooth_novel_reported(default_models):
     assert steps.max() < 10.0
     assert np.degrees(Q.angle(cleaned.quaternions[40, 1], m.quaternions[40, 1])) < 10.0
     # correct_novel=True also corrects the novel cells
-    _, table2 = clean(bad, default_models, correct_novel=True)
+    table2 = clean(bad, default_models, correct_novel=True).frames
     foot2 = table2[(table2.joint == "Foot") & table2.frame.between(150, 269)]
     assert foot2[foot2.novel].corrected.all()
     # temporal=False: the map alone, nothing novel, every failing cell corrected
-    _, plain = clean(bad, default_models, temporal=False)
+    plain = clean(bad, default_models, temporal=False).frames
     assert not plain.novel.any()
     assert (plain.corrected | plain.valid | plain.unresolved).all()
 
 
 def test_default_model_set_save_load_cleans_the_same(default_models, tmp_path):
-    assert default_models.manifest["cleanup"]["temporal"]["jump_min_deg"] > 0
+    assert default_models.manifest["cleanup"]["temporal"] == TemporalRule().record()
     default_models.save(tmp_path / "models")
     back = ModelSet.load(tmp_path / "models")
-    assert back["Shin"].map.method == "default"
+    assert back["Shin"].map.boundary_ is not None
     m = synth(200, 7)
     q = m.quaternions.copy()
     q[60:70, 2] = Q.multiply(q[60:70, 2], Q.exp_map([np.deg2rad(120.0), 0.0, 0.0]))
     bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
-    a_motion, a = clean(bad, default_models)
-    b_motion, b = clean(bad, back)
+    result = clean(bad, default_models)
+    a_motion, a = result.motion, result.frames
+    result = clean(bad, back)
+    b_motion, b = result.motion, result.frames
     pd.testing.assert_frame_equal(a, b)
     np.testing.assert_array_equal(a_motion.quaternions, b_motion.quaternions)
     assert a.corrected.sum() >= 10
-
-
-# ------------------------------------------- temporal rule: excursions that jump back (analytic)
-
-
-def _spin(n: int, deg_per_frame: float) -> np.ndarray:
-    """A rotation about z at a constant speed (degrees per frame), shape (n, 4)."""
-    return Q.exp_map(np.outer(np.deg2rad(deg_per_frame) * np.arange(n), [0.0, 0.0, 1.0]))
-
-
-def _by_speed(deg_per_frame: np.ndarray) -> np.ndarray:
-    """A rotation about z whose step before frame i is ``deg_per_frame[i]`` (first value unused)."""
-    return Q.exp_map(np.outer(np.deg2rad(np.cumsum(deg_per_frame)), [0.0, 0.0, 1.0]))
-
-
-def _offset(x: np.ndarray, frames, deg: float, axis=(1.0, 0.0, 0.0)) -> np.ndarray:
-    """``x`` with a constant local-frame offset (``q·r``) on ``frames``."""
-    out = x.copy()
-    out[frames] = Q.multiply(out[frames], Q.exp_map(np.deg2rad(deg) * np.asarray(axis)))
-    return out
-
-
-def _found(x: np.ndarray, frame_time: float = 1 / 60) -> list[tuple[int, int, bool, bool, bool]]:
-    """(first, last, left jump, right jump, jumps back) of each excursion of a gap-free track."""
-    group, left, right, back = excursions(x, np.arange(x.shape[0]), frame_time)
-    out = []
-    for e in range(left.size):
-        at = np.flatnonzero(group == e)
-        out.append((int(at[0]), int(at[-1]), bool(left[e]), bool(right[e]), bool(back[e])))
-    return sorted(out)
-
-
-@pytest.mark.parametrize(
-    ("speed", "offset_deg", "back"),
-    [
-        (1.0, 25.0, True),  # 25° jumps: above the 15° floor and 10 x the 1°/frame steps
-        (0.2, 20.0, True),
-        (3.0, 25.0, False),  # a jump (> 4 x 3°), but not 10 x the local step: motion could do it
-        (3.0, 40.0, True),
-        (0.2, 10.0, False),  # a jump (> 5°), but below the 15° floor
-    ],
-)
-def test_offset_run_jumps_back_only_far_beyond_the_local_step(speed, offset_deg, back):
-    # Four frames under one constant offset: jump out, jump back. For a spin about z the two
-    # offsets to the neighbours differ by exactly 2 steps (Rz(s)·Rz(s)), well within the allowed.
-    x = _offset(_spin(120, speed), slice(50, 54), offset_deg)
-    assert STRONG_MIN_DEG == 15.0 and STRONG_FACTOR == 10.0  # the cases are set on these
-    assert _found(x) == [(50, 53, True, True, back)]
-
-
-@pytest.mark.parametrize(
-    ("speed", "offset_deg", "drift"),
-    [
-        (3.0, 40.0, None),  # inside, the joint turns about x instead of z: ~40° apart
-        (1.0, 100.0, 2.5),  # 20° apart: within half the jump, beyond the two allowed steps (~15°)
-        (2.0, 40.0, 3.0),  # 25° apart: within the two allowed steps (~26°), beyond half the jump
-    ],
-)
-def test_a_run_that_is_not_the_motion_under_one_offset_does_not_jump_back(speed, offset_deg, drift):
-    # Ten frames jump out and back (the outer frames join), but the offsets to the neighbours at
-    # the two ends disagree: no constant offset explains the run, so it is left to the region
-    # test. ``drift``: the run drifts about y (degrees per frame) on top of the motion.
-    x = _spin(120, speed)
-    if drift is None:
-        turn = np.outer(np.deg2rad(offset_deg + speed * np.arange(10)), [1.0, 0.0, 0.0])
-        x[50:60] = Q.multiply(x[50], Q.exp_map(turn))
-    else:
-        x = _offset(x, slice(50, 60), offset_deg)
-        drifting = np.outer(np.deg2rad(drift) * np.arange(10), [0.0, 1.0, 0.0])
-        x[50:60] = Q.multiply(x[50:60], Q.exp_map(drifting))
-    assert _found(x) == [(50, 59, True, True, False)]
-
-
-def test_a_run_at_the_take_edge_is_taken_before_the_edge_piece():
-    # Frame 0 is clean, frames 1..3 jump out and back: the two-sided run is the excursion, not the
-    # one-frame piece at the edge (a one-sided candidate, shorter, sharing the run's first jump).
-    x = _offset(_spin(120, 1.0), slice(1, 4), 25.0)
-    assert _found(x) == [(1, 3, True, True, True)]
-
-
-def test_two_flips_one_clean_frame_apart_are_two_excursions():
-    # Four large steps in a row: each has three large ones among its neighbours, which a median
-    # of 3 + 3 neighbours does not survive (no jump found), 4 + 4 does. The clean frame between is
-    # not an excursion of its own (its jumps bound the flips), though its neighbours agree.
-    x = _offset(_offset(_spin(120, 1.0), [50], 150.0), [52], 150.0)
-    assert _found(x) == [(50, 50, True, True, True), (52, 52, True, True, True)]
-
-
-@pytest.mark.parametrize(
-    "speeds",
-    [
-        0.3 + 19.7 * np.sin(np.linspace(0.0, np.pi, 120)) ** 2,  # smooth, up to 20°/frame
-        np.where(np.arange(120) < 60, 0.5, 8.0),  # abrupt onset: slow, then fast
-        np.where((np.arange(120) >= 50) & (np.arange(120) < 54), 20.0, 1.0),  # a burst, no return
-    ],
-    ids=["smooth-fast", "onset", "burst"],
-)
-def test_fast_motion_without_a_return_has_no_excursion(speeds):
-    assert _found(_by_speed(speeds)) == []
 
 
 def test_in_region_jump_excursion_is_corrected_and_joins_its_neighbours(default_models):
@@ -386,23 +295,22 @@ def test_in_region_jump_excursion_is_corrected_and_joins_its_neighbours(default_
     q = m.quaternions.copy()
     q[100:104, 2] = m.quaternions[130:134, 2]
     bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
-    _, plain = clean(bad, default_models, temporal=False)
+    plain = clean(bad, default_models, temporal=False).frames
     shin = (plain.joint == "Shin") & plain.frame.between(100, 103)
     assert plain[shin].valid.all()  # the premise: inside the learned region
-    cleaned, table = clean(bad, default_models)
+    result = clean(bad, default_models)
+    cleaned, table = result.motion, result.frames
     run = table[(table.joint == "Shin") & table.frame.between(100, 103)]
     assert run.corrected.all() and not run.valid.any() and not run.novel.any()
     assert table.corrected.sum() == 4  # nothing else
-    assert table.attrs["temporal"]["strong_factor"] == STRONG_FACTOR
+    assert result.temporal["strong_factor"] == TemporalRule().strong_factor
     err = np.degrees(Q.angle(cleaned.quaternions[100:104, 2], m.quaternions[100:104, 2]))
     was = np.degrees(Q.angle(bad.quaternions[100:104, 2], m.quaternions[100:104, 2]))
     assert err.max() < 5.0 and (err < was).all()
     track = cleaned.quaternions[97:108, 2]
     assert np.degrees(Q.angle(track[:-1], track[1:])).max() < 6.0  # joins without a jump
     # without the jump-back evidence (an unreachable floor) the run is left alone
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(cleanup, "STRONG_MIN_DEG", 1e9)
-        _, without = clean(bad, default_models)
+    without = clean(bad, default_models, rule=TemporalRule(strong_min_deg=1e9)).frames
     assert not without.corrected.any()
 
 
@@ -413,7 +321,8 @@ def test_fast_smooth_take_is_not_flagged(default_models, speed):
     fast = synth(300, 2, speed=speed)
     x = Q.make_continuous(fast.quaternions[:, 1])
     assert np.degrees(Q.angle(x[:-1], x[1:])).max() > 10.0  # fast: > 1000°/s at 100 Hz
-    cleaned, table = clean(fast, default_models)
+    result = clean(fast, default_models)
+    cleaned, table = result.motion, result.frames
     assert not table.corrected.any()
     assert (table.valid | table.novel).all()  # nothing flagged invalid
     assert not cleaned.changed.any()

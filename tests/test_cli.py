@@ -93,7 +93,7 @@ def test_a_bug_still_shows_its_traceback(monkeypatch, tmp_path: Path) -> None:
     def boom(*args, **kwargs):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr("mocap_clean.io.read_motion", boom)
+    monkeypatch.setattr(cli, "read_motion", boom)
     f = tmp_path / "x.bvh"
     f.write_text("")
     result = invoke("inspect", f)
@@ -188,6 +188,21 @@ def test_train_errors(tmp_path: Path) -> None:
     assert not (tmp_path / "m").exists()
 
 
+def test_train_method_choices_and_the_old_name(tmp_path: Path) -> None:
+    from mocap_clean.models import METHODS
+
+    assert [m.value for m in cli.Method if m is not cli.Method.DEFAULT] == list(METHODS)
+    trained = {}
+    for method in ("paper", "default"):
+        target = tmp_path / method
+        result = invoke("train", FIXTURES / "train", "--out", target, *SMALL, "--method", method)
+        assert result.exit_code == 0, result.output
+        trained[method] = json.loads((target / "manifest.json").read_text())["training"]["method"]
+    assert trained == {"paper": "paper", "default": "local"}  # the old name means local
+    magic = invoke("train", FIXTURES / "train", "--out", tmp_path / "x", "--method", "magic")
+    assert magic.exit_code == 2 and "--method" in magic.stderr
+
+
 # ---------------------------------------------------------------------------------- clean
 def test_clean_exit_0_json_and_resume(tmp_path: Path, model: Path, takes: Path) -> None:
     out = tmp_path / "out"
@@ -233,9 +248,10 @@ def test_clean_usage_errors(tmp_path: Path, model: Path, takes: Path) -> None:
         invoke("clean", tmp_path / "nope.bvh", "--model", model, "--out", out)
     )
     assert "model" in _error_line(invoke("clean", takes, "--model", tmp_path / "m", "--out", out))
-    assert "engine" in _error_line(
-        invoke("clean", takes, "--model", model, "--out", out, "--engine", "spark")
-    )
+    # a choice the option does not offer: a usage error of the option (exit 2, no traceback)
+    spark = invoke("clean", takes, "--model", model, "--out", out, "--engine", "spark")
+    assert spark.exit_code == 2 and "Traceback" not in spark.output
+    assert "--engine" in spark.stderr and "spark" in spark.stderr and "dask" in spark.stderr
     # output exists without --overwrite
     out.mkdir()
     name = next(takes.glob("*.bvh")).name

@@ -81,6 +81,10 @@ BAD = {
         '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\nscheduler = "tcp://h:1"\n',
         r"\[clean\] scheduler",
     ),
+    "bad method": (
+        '[train]\ninputs = ["a"]\nmodel = "m"\nmethod = "boundary"\n',
+        r"\[train\] method: expected one of local, paper, got 'boundary'",
+    ),
     "missing inputs": ('[train]\nmodel = "m"\n', r"\[train\] inputs: is required"),
     "empty inputs": ('[train]\ninputs = []\nmodel = "m"\n', r"\[train\] inputs: lists no file"),
     "missing model": ('[clean]\ninputs = ["a"]\nout = "o"\n', r"\[clean\] model: is required"),
@@ -112,6 +116,20 @@ def test_bad_pipeline_files_name_the_file_and_key(tmp_path: Path, case: str) -> 
         load_pipeline(p)
     assert str(info.value).startswith(str(p))
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("written", "read"), [("local", "local"), ("paper", "paper"), ("default", "local")]
+)
+def test_train_method_and_its_old_name(tmp_path: Path, written: str, read: str) -> None:
+    p = _write(tmp_path / "p.toml", f'[train]\ninputs = ["a"]\nmodel = "m"\nmethod = "{written}"\n')
+    assert load_pipeline(p).train.method == read
+    assert (
+        load_pipeline(
+            _write(tmp_path / "q.toml", '[train]\ninputs = ["a"]\nmodel = "m"\n')
+        ).train.method
+        == "local"
+    )
 
 
 def test_missing_pipeline_file(tmp_path: Path) -> None:
@@ -204,13 +222,12 @@ def _copy_pipeline(name: str, tmp_path: Path, nodes: int = 150) -> Path:
     return _write(tmp_path / name, text)
 
 
-# The mode of each shipped C3D pipeline, set by measurement (the reasons are in the files:
-# benchmarks/eval_accuracy.py --real --pairs theia,pig_motion3,pig_sample09 --real-seeds 3).
+# The method of each shipped C3D pipeline, set by measurement (docs/tuning.md, "Pipeline methods").
 @pytest.mark.parametrize(
     ("name", "data", "method"),
     [
-        ("theia_c3d.toml", "theia_rotation_example.c3d", "default"),
-        ("plugin_gait.toml", "pig_motion3_ff.c3d", "default"),
+        ("theia_c3d.toml", "theia_rotation_example.c3d", "local"),
+        ("plugin_gait.toml", "pig_motion3_ff.c3d", "local"),
     ],
 )
 def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str, method: str) -> None:
@@ -227,7 +244,7 @@ def test_real_c3d_pipelines_run(tmp_path: Path, name: str, data: str, method: st
     (manifest,) = out.glob("*/model/manifest.json")
     training = json.loads(manifest.read_text())["training"]
     assert training["method"] == method
-    if method == "paper":  # paper-mode maps clean without temporal evidence: nothing is novel
+    if method == "paper":  # paper-method maps clean without temporal evidence: nothing is novel
         assert not frames["novel"].any()
     if name == "theia_c3d.toml":
         # the example has NaN poses in frame 0 and frames 336-339: reported as gaps

@@ -1,8 +1,8 @@
 """End to end on real captures: train, corrupt known cells, clean, write, re-read, compare.
 
-Issue 4, "What it must show", first two bullets. Maps are kept small (``MAP`` below) so the whole file
-runs in well under a minute on two cores; the false-flag rates are printed (run with ``-s``), not
-asserted: bringing them down is the work of the cleanup-accuracy issue.
+Maps are kept small (``MAP`` below) so the whole file runs in well under a minute on two cores; the
+false-flag rates are printed (run with ``-s``), not asserted (``python -m lab.evaluation --real``
+measures them).
 """
 
 from __future__ import annotations
@@ -126,9 +126,10 @@ def run_case(
     # the corruption survived the round trip through the file
     assert np.all(Q.angle(corrupt.quaternions[frames, jidx], bad_q) < np.deg2rad(0.01))
 
-    cleaned, table = clean(corrupt, models, aliases=aliases)
+    result = clean(corrupt, models, aliases=aliases)
+    table = result.frames
     flagged = flagged_matrix(corrupt, models, table, aliases)
-    out_path = write_motion(cleaned, tmp_path / f"cleaned{suffix}")
+    out_path = write_motion(result.motion, tmp_path / f"cleaned{suffix}")
     back = read_motion(out_path)
 
     # every cell not flagged is written back unchanged
@@ -225,7 +226,7 @@ def test_cmu_walk_end_to_end(cmu_models, tmp_path):
         SkeletonMismatchError, match="missing LFingers, RFingers; extra LeftHandIndex1"
     ):
         clean(walk, cmu_models)
-    _, clean_table = clean(walk, cmu_models, aliases=CMU_ALIASES)
+    clean_table = clean(walk, cmu_models, aliases=CMU_ALIASES).frames
     assert not clean_table.gap.any()
     clean_flags = flagged_matrix(walk, cmu_models, clean_table, CMU_ALIASES)
     print_rates(
@@ -261,17 +262,16 @@ def _moving_joints(motion: Motion, models: ModelSet, k: int, min_spread: float =
     return cand[:k]
 
 
-#: Both modes run each C3D case: ``pipelines/theia_c3d.toml`` trains in the default mode,
-#: ``pipelines/plugin_gait.toml`` in the paper's (each file says why).
-C3D_METHODS = ("default", "paper")
+#: Both methods run each C3D case (the shipped pipelines use the local one).
+C3D_METHODS = ("local", "paper")
 
-#: Where the default mode does not reach MIN_CLOSER on the Theia case, what it reaches (asserted,
+#: Where the local method does not reach MIN_CLOSER on the Theia case, what it reaches (asserted,
 #: so a regression fails). The example's own arm tracks hold one-frame steps of 17–55° (l_uarm
 #: frame 27→28: 55°); a corrupted run that contains one is split there by the temporal jump rule,
 #: and the part past it is reported **novel** (smooth and outside the region: flagged, not
 #: corrected by default). Seed 5: 0.198 of the corrupted cells novel, so 0.80 of the flagged ones
 #: come back nearer the original; every corrected one does. Corruption seeds 0–9: 0–0.22 novel.
-#: The paper's mode has no temporal evidence and corrects every flagged cell (1.000).
+#: The paper's method has no temporal evidence and corrects every flagged cell (1.000).
 THEIA_DEFAULT_MAX_NOVEL = 0.25
 
 
@@ -281,7 +281,7 @@ def test_theia_c3d_end_to_end(tmp_path, method):
     theia = read_motion(shared_file("c3d", "theia_rotation_example.c3d"))
     assert not theia.valid.all(), "the Theia example has gaps"
     models = ModelSet.train([theia], n_jobs=2, method=method, **MAP)
-    _, table = clean(theia, models)
+    table = clean(theia, models).frames
     cols = [theia.joint_index(n) for n in models.joint_names]
     gaps = table.gap.to_numpy().reshape(theia.n_frames, -1)
     np.testing.assert_array_equal(gaps, ~theia.valid[:, cols])  # gaps reported as gaps
@@ -308,9 +308,9 @@ def test_theia_c3d_end_to_end(tmp_path, method):
     report(f"theia corrupted ({method})", out)
     assert out.recall >= MIN_RECALL
     assert out.closer_corrected >= MIN_CLOSER
-    if method == "default":
+    if method == "local":
         if out.closer < MIN_CLOSER:
-            print(f"GAP: theia (default) closer {out.closer:.3f} < goal {MIN_CLOSER}")
+            print(f"GAP: theia (local) closer {out.closer:.3f} < goal {MIN_CLOSER}")
         assert out.novel <= THEIA_DEFAULT_MAX_NOVEL, out.novel
         # flagged and not written = reported novel: nothing corrupted is hidden or left unsaid
         assert out.closer >= 1.0 - out.novel - 0.01
@@ -325,7 +325,7 @@ def test_plugin_gait_c3d_end_to_end(tmp_path, method):
     pig = read_motion(shared_file("c3d", "pig_motion3_ff.c3d"))
     # Every Plug-in-Gait angle is its own root (parent -1), so roots are not excluded here.
     models = ModelSet.train([pig], exclude_root=False, n_jobs=2, method=method, **MAP)
-    _, table = clean(pig, models)
+    table = clean(pig, models).frames
     print_rates(
         "plug-in-gait (its own frames)",
         false_flag_rates(pig, models, flagged_matrix(pig, models, table), np.ones_like(pig.valid)),

@@ -102,7 +102,7 @@ def test_column_lists_follow_the_design():
 
 
 def test_summarize_counts(frames):
-    s = summarize(frames, {("a.bvh", "Knee"): 0.25})
+    s = summarize(frames, {"a.bvh": {"Knee": 0.25}})
     assert list(s.columns) == SUMMARY_COLUMNS
     assert list(zip(s.file, s.joint, strict=True)) == [
         ("a.bvh", "Knee"),
@@ -136,10 +136,11 @@ def test_summarize_counts(frames):
         assert s[c].dtype == np.int64
 
 
-def test_summarize_reads_coverage_from_attrs(frames):
-    frames.attrs["node_coverage"] = {("b.bvh", "Knee"): 0.5}
-    s = summarize(frames)
+def test_summarize_takes_coverage_per_file_and_joint(frames):
+    s = summarize(frames, {"b.bvh": {"Knee": 0.5}, "c.bvh": {"Knee": 0.9}})
     assert s.node_coverage.iloc[2] == 0.5
+    assert s.node_coverage.iloc[:2].isna().all()
+    assert summarize(frames).node_coverage.isna().all()
 
 
 def test_summarize_rejects_missing_columns(frames):
@@ -277,7 +278,7 @@ def test_plot_reports_writes_pngs(tmp_path):
     test = Motion(
         test.joint_names, test.parents, q, test.frame_time, offsets=test.offsets, path=test.path
     )
-    _, table = clean(test, models)
+    table = clean(test, models).frames
     assert table.corrected.any()
     out = tmp_path / "out"
     out.mkdir()

@@ -6,14 +6,16 @@ read from (``motion.format``), atomically, refusing to replace an existing file 
 
 from __future__ import annotations
 
+import importlib
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import MocapError, ParseError
+from ..errors import ConfigError, MocapError, ParseError
 from ..motion import Motion
 
-__all__ = ["READERS", "read_motion", "write_motion"]
+__all__ = ["READERS", "normalise_read_options", "read_motion", "write_motion"]
 
 #: suffix → (module, reader function)
 READERS: dict[str, tuple[str, str]] = {
@@ -34,9 +36,34 @@ WRITERS: dict[str, tuple[str, str]] = {
 
 
 def _load(module: str, func: str) -> Any:
-    import importlib
-
+    # A format's module is imported when first used: c3d needs ezc3d and scipy, tables pandas.
     return getattr(importlib.import_module(f"{__name__}.{module}"), func)
+
+
+def normalise_read_options(
+    read_options: Mapping[str, Mapping[str, Any]] | None,
+) -> dict[str, dict[str, Any]]:
+    """Reader keyword arguments per file type, keyed by suffix.
+
+    ``{"c3d": {...}}`` or ``{".c3d": {...}}`` → ``{".c3d": {...}}``.
+
+    Raises
+    ------
+    ConfigError
+        For a suffix without a reader, or options that are not a mapping.
+    """
+    result: dict[str, dict[str, Any]] = {}
+    for key, value in (read_options or {}).items():
+        suffix = key.lower() if key.startswith(".") else "." + key.lower()
+        if suffix not in READERS:
+            raise ConfigError(
+                f"reader options for unknown file type {key!r}; expected one of "
+                f"{', '.join(sorted(READERS))}"
+            )
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"reader options for {key!r} must be a table of keyword values")
+        result[suffix] = dict(value)
+    return result
 
 
 def read_motion(path: str | os.PathLike[str], **options: Any) -> Motion:

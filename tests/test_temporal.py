@@ -1,0 +1,169 @@
+"""rigidmap.temporal: the temporal rule on quaternion tracks (jumps, excursions, jumping back),
+on analytic tracks; the rule as data."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from rigidmap import quaternion as Q
+from rigidmap.temporal import (
+    TemporalRule,
+    corrected_excursions,
+    excursion_offsets,
+    excursions,
+    has_strong_step,
+)
+
+
+def _spin(n: int, deg_per_frame: float) -> np.ndarray:
+    """A rotation about z at a constant speed (degrees per frame), shape (n, 4)."""
+    return Q.exp_map(np.outer(np.deg2rad(deg_per_frame) * np.arange(n), [0.0, 0.0, 1.0]))
+
+
+def _by_speed(deg_per_frame: np.ndarray) -> np.ndarray:
+    """A rotation about z whose step before frame i is ``deg_per_frame[i]`` (first value unused)."""
+    return Q.exp_map(np.outer(np.deg2rad(np.cumsum(deg_per_frame)), [0.0, 0.0, 1.0]))
+
+
+def _offset(x: np.ndarray, frames, deg: float, axis=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """``x`` with a constant local-frame offset (``q·r``) on ``frames``."""
+    out = x.copy()
+    out[frames] = Q.multiply(out[frames], Q.exp_map(np.deg2rad(deg) * np.asarray(axis)))
+    return out
+
+
+def _found(x: np.ndarray, frame_time: float = 1 / 60) -> list[tuple[int, int, bool, bool, bool]]:
+    """(first, last, left jump, right jump, jumps back) of each excursion of a gap-free track."""
+    group, left, right, back = excursions(x, np.arange(x.shape[0]), frame_time)
+    out = []
+    for e in range(left.size):
+        at = np.flatnonzero(group == e)
+        out.append((int(at[0]), int(at[-1]), bool(left[e]), bool(right[e]), bool(back[e])))
+    return sorted(out)
+
+
+@pytest.mark.parametrize(
+    ("speed", "offset_deg", "back"),
+    [
+        (1.0, 25.0, True),  # 25° jumps: above the 15° floor and 10 x the 1°/frame steps
+        (0.2, 20.0, True),
+        (3.0, 25.0, False),  # a jump (> 4 x 3°), but not 10 x the local step: motion could do it
+        (3.0, 40.0, True),
+        (0.2, 10.0, False),  # a jump (> 5°), but below the 15° floor
+    ],
+)
+def test_offset_run_jumps_back_only_far_beyond_the_local_step(speed, offset_deg, back):
+    # Four frames under one constant offset: jump out, jump back. For a spin about z the two
+    # offsets to the neighbours differ by exactly 2 steps (Rz(s)·Rz(s)), well within the allowed.
+    x = _offset(_spin(120, speed), slice(50, 54), offset_deg)
+    rule = TemporalRule()
+    assert rule.strong_min_deg == 15.0 and rule.strong_factor == 10.0  # the cases are set on these
+    assert _found(x) == [(50, 53, True, True, back)]
+
+
+@pytest.mark.parametrize(
+    ("speed", "offset_deg", "drift"),
+    [
+        (3.0, 40.0, None),  # inside, the joint turns about x instead of z: ~40° apart
+        (1.0, 100.0, 2.5),  # 20° apart: within half the jump, beyond the two allowed steps (~15°)
+        (2.0, 40.0, 3.0),  # 25° apart: within the two allowed steps (~26°), beyond half the jump
+    ],
+)
+def test_a_run_that_is_not_the_motion_under_one_offset_does_not_jump_back(speed, offset_deg, drift):
+    # Ten frames jump out and back (the outer frames join), but the offsets to the neighbours at
+    # the two ends disagree: no constant offset explains the run, so it is left to the region
+    # test. ``drift``: the run drifts about y (degrees per frame) on top of the motion.
+    x = _spin(120, speed)
+    if drift is None:
+        turn = np.outer(np.deg2rad(offset_deg + speed * np.arange(10)), [1.0, 0.0, 0.0])
+        x[50:60] = Q.multiply(x[50], Q.exp_map(turn))
+    else:
+        x = _offset(x, slice(50, 60), offset_deg)
+        drifting = np.outer(np.deg2rad(drift) * np.arange(10), [0.0, 1.0, 0.0])
+        x[50:60] = Q.multiply(x[50:60], Q.exp_map(drifting))
+    assert _found(x) == [(50, 59, True, True, False)]
+
+
+def test_a_run_at_the_take_edge_is_taken_before_the_edge_piece():
+    # Frame 0 is clean, frames 1..3 jump out and back: the two-sided run is the excursion, not the
+    # one-frame piece at the edge (a one-sided candidate, shorter, sharing the run's first jump).
+    x = _offset(_spin(120, 1.0), slice(1, 4), 25.0)
+    assert _found(x) == [(1, 3, True, True, True)]
+
+
+def test_two_flips_one_clean_frame_apart_are_two_excursions():
+    # Four large steps in a row: each has three large ones among its neighbours, which a median
+    # of 3 + 3 neighbours does not survive (no jump found), 4 + 4 does. The clean frame between is
+    # not an excursion of its own (its jumps bound the flips), though its neighbours agree.
+    x = _offset(_offset(_spin(120, 1.0), [50], 150.0), [52], 150.0)
+    assert _found(x) == [(50, 50, True, True, True), (52, 52, True, True, True)]
+
+
+@pytest.mark.parametrize(
+    "speeds",
+    [
+        0.3 + 19.7 * np.sin(np.linspace(0.0, np.pi, 120)) ** 2,  # smooth, up to 20°/frame
+        np.where(np.arange(120) < 60, 0.5, 8.0),  # abrupt onset: slow, then fast
+        np.where((np.arange(120) >= 50) & (np.arange(120) < 54), 20.0, 1.0),  # a burst, no return
+    ],
+    ids=["smooth-fast", "onset", "burst"],
+)
+def test_fast_motion_without_a_return_has_no_excursion(speeds):
+    assert _found(_by_speed(speeds)) == []
+
+
+# ------------------------------------------------------------------------------ the rule as data
+def test_rule_is_frozen_and_its_record_holds_every_value_and_the_words():
+    rule = TemporalRule()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rule.jump_factor = 5.0  # type: ignore[misc]
+    record = rule.record()
+    assert {k: record[k] for k in dataclasses.asdict(rule)} == dataclasses.asdict(rule)
+    words = [k for k in record if k not in dataclasses.asdict(rule)]
+    assert words == ["jump", "excursion", "jumps_back", "corrected", "novel", "correction"]
+    assert list(record)[:4] == ["jump", "jump_min_deg", "jump_factor", "step_neighbours"]
+    assert json.loads(json.dumps(record)) == record
+    assert TemporalRule(strong_factor=6.0).record()["strong_factor"] == 6.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("step_neighbours", 0), ("max_merge", 2.5), ("jump_factor", -1.0), ("back_share", np.nan)],
+)
+def test_rule_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        TemporalRule(**{field: value})
+
+
+def test_a_larger_strong_floor_turns_jumping_back_off():
+    x = _offset(_spin(120, 1.0), slice(50, 54), 25.0)
+    _, left, _, back = excursions(x, np.arange(120), 1 / 60, rule=TemporalRule(strong_min_deg=30.0))
+    assert left.tolist() == [True] and not back.any()
+    assert not has_strong_step(Q.make_continuous(x), TemporalRule(strong_min_deg=30.0))
+    assert has_strong_step(Q.make_continuous(x), TemporalRule())
+
+
+def test_corrected_excursions_and_their_offsets():
+    # Frames 50..53 under a 25° offset: jumping back, corrected even with no failing frame;
+    # their offsets put them back on the spin.
+    clean = _spin(120, 1.0)
+    x = _offset(clean, slice(50, 54), 25.0)
+    xc = Q.make_continuous(x)
+    group, left, right, back = excursions(x, np.arange(120), 1 / 60, continuous=xc)
+    none_failing = np.zeros(120, dtype=bool)
+    pick = corrected_excursions(group, back, none_failing)
+    assert pick.tolist() == [0]
+    quiet = corrected_excursions(group, np.zeros_like(back), none_failing)
+    assert quiet.size == 0  # not jumping back and nothing fails: left alone
+    half = none_failing.copy()
+    half[50:52] = True  # half of its frames fail: corrected at the default share
+    assert corrected_excursions(group, np.zeros_like(back), half).tolist() == [0]
+    stricter = TemporalRule(excursion_failing_share=0.75)
+    assert corrected_excursions(group, np.zeros_like(back), half, stricter).size == 0
+    idx, y = excursion_offsets(x, xc, group, pick, left, right)
+    assert idx.tolist() == [50, 51, 52, 53]
+    assert np.degrees(Q.angle(y, clean[idx])).max() < 2.5  # within the two spin steps
