@@ -68,6 +68,7 @@ from __future__ import annotations
 import argparse
 import dataclasses as dc
 import json
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -178,18 +179,35 @@ def limit_sample(n: int, limit: limits.Limit, kind: str, seed: int) -> Any:
     return s.quaternions if kind == "valid" else s
 
 
-HEADER = (
-    f"{'region':8} {'n':>6} {'method':9} {'acc %':>7} {'untouched %':>11} {'err_inv °':>9} "
-    f"{'p95_inv °':>9} {'excess °':>8} {'outside °':>9} {'fit s':>7} {'correct s':>9}"
-)
+def _table(*columns: tuple[str, str, str]) -> tuple[str, Callable[[dict[str, Any]], str]]:
+    """A fixed-width text table: its header line and its row formatter.
+
+    Parameters
+    ----------
+    *columns : (title, key, spec)
+        ``spec`` formats ``row[key]`` (``"8"``, ``">6"``, ``"7.2f"``, ``"28.28s"`` to cut text);
+        the title gets the same width, right-aligned over numbers and ``>`` columns.
+    """
+    titles = []
+    for title, _, spec in columns:
+        width = re.match(r"[<>^]?(\d+)", spec)
+        assert width is not None, spec
+        right = spec.startswith(">") or spec[-1] in "dfeg%"
+        titles.append(f"{title:{'>' if right else '<'}{width.group(1)}}")
+
+    def line(row: dict[str, Any]) -> str:
+        return " ".join(f"{row[key]:{spec}}" for _, key, spec in columns)
+
+    return " ".join(titles), line
 
 
-def _fmt(row: dict[str, Any]) -> str:
-    return (
-        f"{row['region']:8} {row['n']:>6} {row['method']:9} {row['acc']:7.2f} "
-        f"{row['untouched']:11.2f} {row['err_inv']:9.2f} {row['p95_inv']:9.2f} "
-        f"{row['excess_inv']:8.2f} {row['outside_inv']:9.2f} {row['fit_s']:7.2f} {row['correct_s']:9.2f}"
-    )
+HEADER, _fmt = _table(
+    ("region", "region", "8"), ("n", "n", ">6"), ("method", "method", "9"),
+    ("acc %", "acc", "7.2f"), ("untouched %", "untouched", "11.2f"),
+    ("err_inv °", "err_inv", "9.2f"), ("p95_inv °", "p95_inv", "9.2f"),
+    ("excess °", "excess_inv", "8.2f"), ("outside °", "outside_inv", "9.2f"),
+    ("fit s", "fit_s", "7.2f"), ("correct s", "correct_s", "9.2f"),
+)  # fmt: skip
 
 
 def run_sweep(n: int, seeds: int, **local_kw: Any) -> None:
@@ -544,18 +562,13 @@ def clean_takes(
     return rows
 
 
-REAL_HEADER = (
-    f"{'pair':12s} {'method':10s} {'seed':>4s} {'recall':>7s} {'clean_flag%':>11s} {'novel%':>7s} "
-    f"{'closer%':>8s} {'err°':>6s} {'clean_s':>8s} {'fit_s':>6s}"
-)
-
-
-def format_real(row: dict[str, Any]) -> str:
-    return (
-        f"{row['pair']:12s} {row['method']:10s} {row.get('seed', 0):4d} {row['recall']:7.3f} "
-        f"{row['clean_flag']:11.2f} {row['novel']:7.2f} {row['closer']:8.1f} {row['err_deg']:6.1f} "
-        f"{row['seconds']:8.2f} {row['fit_s']:6.1f}"
-    )
+#: The table of :func:`run_real_pair` rows: its header, and the line of one row.
+REAL_HEADER, format_real = _table(
+    ("pair", "pair", "12s"), ("method", "method", "10s"), ("seed", "seed", "4d"),
+    ("recall", "recall", "7.3f"), ("clean_flag%", "clean_flag", "11.2f"),
+    ("novel%", "novel", "7.2f"), ("closer%", "closer", "8.1f"), ("err°", "err_deg", "6.1f"),
+    ("clean_s", "seconds", "8.2f"), ("fit_s", "fit_s", "6.1f"),
+)  # fmt: skip
 
 
 SUMMARY_HEADER = (
@@ -591,14 +604,12 @@ def summarize_real(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
-CLEAN_HEADER = f"{'pair':12s} {'take':28s} {'method':10s} {'flagged%':>9s} {'novel%':>7s} {'corrected%':>10s} {'cells':>7s}"
-
-
-def format_clean(row: dict[str, Any]) -> str:
-    return (
-        f"{row['pair']:12s} {row['take'][:28]:28s} {row['method']:10s} {row['flagged']:9.3f} "
-        f"{row['novel']:7.2f} {row['corrected']:10.3f} {row['cells']:7d}"
-    )
+#: The table of :func:`clean_takes` rows: its header, and the line of one row.
+CLEAN_HEADER, format_clean = _table(
+    ("pair", "pair", "12s"), ("take", "take", "28.28s"), ("method", "method", "10s"),
+    ("flagged%", "flagged", "9.3f"), ("novel%", "novel", "7.2f"),
+    ("corrected%", "corrected", "10.3f"), ("cells", "cells", "7d"),
+)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
