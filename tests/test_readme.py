@@ -47,6 +47,9 @@ def test_python_example_runs():
     exec(compile(code, "README.md", "exec"), namespace)
     result = namespace["result"]
     test = namespace["test"]
+    # both methods on arrays: the paper's, and the tool's default with its local boundary
+    assert namespace["paper"].boundary_ is None
+    assert namespace["local"].boundary_ is not None
     assert result.quaternions.shape == (10_000, 4)
     # valid rows the map accepts come back bitwise unchanged
     keep = result.valid
