@@ -2,7 +2,7 @@
 
 Public names::
 
-    from mocap_clean import read_motion, write_motion, Motion, ModelSet, clean, MocapError
+    from mocap_clean import read_motion, write_motion, Motion, ModelSet, clean, CleanResult, MocapError
 """
 
 from __future__ import annotations
@@ -20,9 +20,11 @@ _LAZY = {
     "write_motion": "mocap_clean.io",
     "ModelSet": "mocap_clean.models",
     "clean": "mocap_clean.cleanup",
+    "CleanResult": "mocap_clean.cleanup",
 }
 
 __all__ = [
+    "CleanResult",
     "ConfigError",
     "MocapError",
     "ModelError",
