@@ -612,6 +612,40 @@ CLEAN_HEADER, format_clean = _table(
 )  # fmt: skip
 
 
+def _main_real(args: argparse.Namespace) -> None:
+    """``--real``: train, corrupt and clean every pair; print the tables (and write the JSON)."""
+    n_seeds = args.real_seeds
+    print(
+        f"# real captures: ~2 % of cells corrupted, maps {REAL_MAP}, trained with seed 0, "
+        f"corruption seeds 0..{n_seeds - 1}" + (", whole runs" if args.whole_runs else "")
+    )
+    print(REAL_HEADER)
+    real_rows, clean_rows = [], []
+    for pair in args.pairs.split(","):
+        trained = train_pair(pair, args.data, seed=0)
+        for cseed in range(n_seeds):
+            for row in run_real_pair(
+                pair, args.data, trained=trained, corruption_seed=cseed,
+                whole_runs=args.whole_runs, temporal_rule=args.temporal,
+            ):  # fmt: skip
+                print(format_real(row), flush=True)
+                real_rows.append(row)
+        clean_rows += clean_takes(
+            trained, methods=CLEAN_METHODS, root=args.data, temporal_rule=args.temporal
+        )
+    if n_seeds > 1:
+        print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
+        print(SUMMARY_HEADER)
+        print("\n".join(summarize_real(real_rows)))
+    print("# the same models on the takes without corruptions (every flagged cell is a false flag)")
+    print(CLEAN_HEADER)
+    print("\n".join(format_clean(r) for r in clean_rows))
+    if args.json:
+        args.json.with_suffix(".real.json").write_text(
+            json.dumps({"corrupted": real_rows, "clean_takes": clean_rows}, indent=1)
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m lab.evaluation",
@@ -664,38 +698,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
     if args.real:
-        n_seeds = args.real_seeds
-        print(
-            f"# real captures: ~2 % of cells corrupted, maps {REAL_MAP}, trained with seed 0, "
-            f"corruption seeds 0..{n_seeds - 1}" + (", whole runs" if args.whole_runs else "")
-        )
-        print(REAL_HEADER)
-        real_rows, clean_rows = [], []
-        for pair in args.pairs.split(","):
-            trained = train_pair(pair, args.data, seed=0)
-            for cseed in range(n_seeds):
-                for row in run_real_pair(
-                    pair, args.data, trained=trained, corruption_seed=cseed,
-                    whole_runs=args.whole_runs, temporal_rule=args.temporal,
-                ):  # fmt: skip
-                    print(format_real(row), flush=True)
-                    real_rows.append(row)
-            clean_rows += clean_takes(
-                trained, methods=CLEAN_METHODS, root=args.data, temporal_rule=args.temporal
-            )
-        if n_seeds > 1:
-            print(f"# median and worst case over corruption seeds 0..{n_seeds - 1}")
-            print(SUMMARY_HEADER)
-            print("\n".join(summarize_real(real_rows)))
-        print(
-            "# the same models on the takes without corruptions (every flagged cell is a false flag)"
-        )
-        print(CLEAN_HEADER)
-        print("\n".join(format_clean(r) for r in clean_rows))
-        if args.json:
-            args.json.with_suffix(".real.json").write_text(
-                json.dumps({"corrupted": real_rows, "clean_takes": clean_rows}, indent=1)
-            )
+        _main_real(args)
     if args.sweep:
         run_sweep(6000, seeds, **args.local)
     if args.speed:

@@ -518,6 +518,48 @@ def _score(
     return row
 
 
+def _fitted_cone_row(
+    common: dict[str, Any],
+    patterns: Array,
+    x: Array,
+    truth: NDArray[np.bool_],
+    ideal: Array,
+    lim: Any,
+) -> dict[str, Any]:
+    """Fit a swing-twist cone to ``patterns`` and score its own test and projection (mode ``fit``)."""
+    from rigidmap import limits
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    cone = limits.fit_swing_cone(patterns, bone_axis=(0.0, 0.0, 1.0), bound_twist=True)
+    train_s, train_cpu_s = time.perf_counter() - t0, time.process_time() - c0
+    t1 = time.perf_counter()
+    pred = cone.is_valid(x)
+    out = cone.project(x)
+    row = {
+        **common,
+        "mode": "fit",
+        "n_nodes": 0,
+        "max_epochs": 0,
+        **_score(x, truth, ideal, out, pred, cone.is_valid(out), lim),
+        "threshold_deg": math.nan,
+        "quantization_deg": math.nan,
+        "topographic_error": math.nan,
+        "node_coverage": math.nan,
+        "epochs": 0,
+        "converged": True,
+        "train_s": train_s,
+        "train_cpu_s": train_cpu_s,
+        "correct_s": time.perf_counter() - t1,
+        "params": json.dumps(
+            {
+                "range_deg": float(cone.range_deg),
+                "twist_deg": None if cone.twist is None else np.degrees(cone.twist).tolist(),
+            }
+        ),
+    }
+    return {c: row[c] for c in COLUMNS}
+
+
 def run_task(task: Task) -> list[dict[str, Any]]:
     """Train one map (or fit one cone) and score it in every correction mode.
 
@@ -530,7 +572,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     list of dict
         One row per mode, with the keys of :data:`COLUMNS`.
     """
-    from rigidmap import limits, quaternion
+    from rigidmap import quaternion
 
     x, truth, ideal = _test_set(task.limit, task.n_test, task.seed)
     lim = limit_for(task.limit)
@@ -546,38 +588,10 @@ def run_task(task: Task) -> list[dict[str, Any]]:
         "n_train": task.n_train,
         "n_test": task.n_test,
     }
+    if task.method == "fitted_cone":
+        return [_fitted_cone_row(common, patterns, x, truth, ideal, lim)]
     rows: list[dict[str, Any]] = []
     t0, c0 = time.perf_counter(), time.process_time()
-    if task.method == "fitted_cone":
-        cone = limits.fit_swing_cone(patterns, bone_axis=(0.0, 0.0, 1.0), bound_twist=True)
-        train_s, train_cpu_s = time.perf_counter() - t0, time.process_time() - c0
-        t1 = time.perf_counter()
-        pred = cone.is_valid(x)
-        out = cone.project(x)
-        row = {
-            **common,
-            "mode": "fit",
-            "n_nodes": 0,
-            "max_epochs": 0,
-            **_score(x, truth, ideal, out, pred, cone.is_valid(out), lim),
-            "threshold_deg": math.nan,
-            "quantization_deg": math.nan,
-            "topographic_error": math.nan,
-            "node_coverage": math.nan,
-            "epochs": 0,
-            "converged": True,
-            "train_s": train_s,
-            "train_cpu_s": train_cpu_s,
-            "correct_s": time.perf_counter() - t1,
-            "params": json.dumps(
-                {
-                    "range_deg": float(cone.range_deg),
-                    "twist_deg": None if cone.twist is None else np.degrees(cone.twist).tolist(),
-                }
-            ),
-        }
-        return [{c: row[c] for c in COLUMNS}]
-
     model = _train(task, patterns)
     train_s, train_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     common.update(
