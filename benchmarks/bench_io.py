@@ -33,7 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mocap_clean.io.bvh import _token_bounds, read_bvh, write_bvh  # noqa: E402
+from mocap_clean.io.bvh import read_bvh, write_bvh  # noqa: E402
+from mocap_clean.io.bvh.writer import _token_bounds  # noqa: E402
 from rigidmap import quaternion as Q  # noqa: E402
 
 SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"

@@ -2,7 +2,7 @@
 
 A rotation is flagged when it is more than ``threshold_deg`` from every training frame of its joint,
 and a flagged rotation is replaced by that nearest training frame. It needs no map and no
-calibration, so every evaluation reports it beside the paper's mode and the default mode (issue 5):
+calibration, so every evaluation reports it beside the paper's method and the local method:
 a method that cannot beat it is not worth its parameters.
 
 Quaternions are ``(n, 4)``, scalar first, any sign (distances are antipodal-aware).
@@ -31,7 +31,7 @@ class NearestFrameBaseline:
     ----------
     threshold_deg : float
         A rotation more than this (rotation angle, degrees) from every training frame is invalid
-        (default 25, the figure of issue 5).
+        (default 25).
 
     Attributes
     ----------

@@ -11,8 +11,27 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 FIXTURES = ROOT / "fixtures"
 
 
+# The test being run, so that shared_file can insist on the marker that lets the fast set skip it.
+_CURRENT: list[pytest.Item] = []
+
+
+@pytest.fixture(autouse=True)
+def _current_test(request: pytest.FixtureRequest):
+    _CURRENT.append(request.node)
+    yield
+    _CURRENT.pop()
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if "shared_data" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.shared_data)
+
+
 def shared_file(*parts: str) -> Path:
     """Path of a real capture under ../shared/data, or skip the test with the reason."""
+    if _CURRENT and _CURRENT[-1].get_closest_marker("shared_data") is None:
+        pytest.fail(f"{_CURRENT[-1].nodeid} reads ../shared/data but is not marked shared_data")
     path = SHARED_DATA.joinpath(*parts)
     if not path.exists():
         pytest.skip(

@@ -1,5 +1,5 @@
 """The import contracts of pyproject.toml ([tool.importlinter]) hold: mocap_clean's layers import
-downward only, and rigidmap imports neither mocap_clean nor lab."""
+downward only, rigidmap's too, and rigidmap imports neither mocap_clean nor lab."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 from conftest import ROOT
 
 import mocap_clean
+import rigidmap
 
 
 def _contracts() -> list[dict]:
@@ -32,9 +33,14 @@ def test_import_contracts_hold() -> None:
     assert "0 broken" in run.stdout
 
 
-def test_every_module_of_mocap_clean_is_in_a_layer() -> None:
-    (layers,) = [c["layers"] for c in _contracts() if c["type"] == "layers"]
+@pytest.mark.parametrize("package", [mocap_clean, rigidmap], ids=lambda p: p.__name__)
+def test_every_module_is_in_a_layer(package) -> None:
+    (layers,) = [
+        c["layers"]
+        for c in _contracts()
+        if c["type"] == "layers" and c["containers"] == [package.__name__]
+    ]
     listed = {name.strip() for layer in layers for name in layer.split("|")}
-    modules = {m.name for m in pkgutil.iter_modules(mocap_clean.__path__)}
+    modules = {m.name for m in pkgutil.iter_modules(package.__path__)}
     assert modules - listed == set(), "add the new module to a layer in pyproject.toml"
     assert listed - modules == set()

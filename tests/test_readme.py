@@ -41,6 +41,7 @@ def _usage_commands() -> list[list[str]]:
     return commands
 
 
+@pytest.mark.slow
 def test_python_example_runs():
     code = next(b for b in _blocks("python") if "RigidMap" in b)
     namespace: dict = {}
@@ -56,6 +57,7 @@ def test_python_example_runs():
     assert np.array_equal(result.quaternions[keep], test.quaternions[keep])
 
 
+@pytest.mark.slow
 def test_usage_commands_run_on_the_fixtures(tmp_path, monkeypatch):
     commands = _usage_commands()
     assert [c[0] for c in commands] == ["inspect", "train", "clean", "report", "run", "experiment"]
@@ -82,6 +84,7 @@ def test_readme_names_existing_pipelines(pipeline):
     assert (ROOT / "pipelines" / pipeline).is_file()
 
 
+@pytest.mark.slow
 def test_lab_commands_run_from_the_checkout():
     modules = sorted(set(re.findall(r"python -m (lab\.\w+)", README)))
     assert modules == ["lab.demo", "lab.evaluation"]

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rigidmap.boundary.tuning import BoundaryTuning
 from rigidmap.neighbours import NearestIndex
+from rigidmap.neighbours import kernels as nearest
 
 __all__ = [
     "Exemplars",
@@ -193,7 +194,7 @@ class Exemplars:
     def nearest1(self, x: Array) -> tuple[IntArray, Array]:
         """Nearest exemplar of each row and its rotation angle, shapes (n,).
 
-        A bucket grid over ``±points`` (:func:`rigidmap.som.nearest.grid_nearest`, the one the
+        A bucket grid over ``±points`` (:func:`rigidmap.neighbours.kernels.grid_nearest`, the one the
         paper's method uses) answers exactly whenever the nearest is within the median interior
         radius, i.e. for most queries inside the region; the rest go to the KD-tree.
         """
@@ -203,8 +204,6 @@ class Exemplars:
             # alone is faster (see docs/tuning.md, section "Local boundary").
             i, ang = self.index.query(x, k=1)
             return np.asarray(i, dtype=np.intp).reshape(-1), np.asarray(ang).reshape(-1)
-        from rigidmap.som import nearest  # compiled kernels: loaded on first use
-
         if self._grid is None:
             pts = np.ascontiguousarray(np.concatenate([self.points, -self.points]))
             chord = 2.0 * math.sin(min(max(rho, 1e-3), math.pi) / 4.0)

@@ -3,8 +3,8 @@
 Modules: :mod:`~rigidmap.som.base` (:class:`QuaternionMap`, the usage side every map shares),
 :mod:`~rigidmap.som.rigid` (:class:`RigidMap`, the paper's map, and :func:`default_estimator`),
 :mod:`~rigidmap.som.grid` (:class:`QuaternionSOM`, the grid SOM baseline),
-:mod:`~rigidmap.som.kernels` (the numba epoch kernels) and :mod:`~rigidmap.som.nearest` (the
-exact nearest-weight searches). Names load on first use, so importing one module does not import
+:mod:`~rigidmap.som.kernels` (the numba epoch kernels); the exact nearest-weight searches are
+:mod:`rigidmap.neighbours.kernels`. Names load on first use, so importing one module does not import
 the others.
 """
 
@@ -30,4 +30,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(__all__) | {"base", "rigid", "grid", "kernels", "nearest"})
+    return sorted(set(__all__) | {"base", "rigid", "grid", "kernels"})

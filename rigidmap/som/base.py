@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 from rigidmap import __version__, correction
 from rigidmap import quaternion as quat
 from rigidmap.exceptions import NotFittedError
-from rigidmap.som import nearest
+from rigidmap.neighbours import kernels as nearest
 
 __all__ = ["FORMAT_VERSION", "READ_VERSIONS", "QuaternionMap", "check_quaternions"]
 
@@ -146,7 +146,7 @@ class QuaternionMap:
         ``radius`` is set just above the largest training distance, which makes the test a grid
         lookup for every query. Nearest-weight searches do not use it: on maps whose weights are
         bunched far tighter than the radius one cell lists the whole map, so they go to the k-d
-        tree of :func:`rigidmap.som.nearest.exact_tree`, whose distances are computed the same
+        tree of :func:`rigidmap.neighbours.kernels.exact_tree`, whose distances are computed the same
         way (see docs/tuning.md, section "Nearest-weight search").
         """
         radius = float(radius)

@@ -1,0 +1,143 @@
+"""ROTATION group → Motion: segment poses to joint rotations over a segment tree, and the raw
+global segment orientations.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from rigidmap import quaternion as Q
+
+from ...errors import MocapError, ParseError
+from ...motion import Motion
+from ..trees import load_tree, theia_tree
+from .source import _labels, _param, _rate
+
+
+def _matrices_to_quaternions(
+    mats: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(..., 3, 3) rotation matrices → (..., 4) quaternions scalar first, NaN where a matrix has NaN."""
+    shape = mats.shape[:-2]
+    flat = mats.reshape(-1, 3, 3)
+    ok = np.isfinite(flat).all(axis=(1, 2))
+    q = np.full((flat.shape[0], 4), np.nan)
+    if ok.any():
+        q[ok] = Q.from_rotation(Rotation.from_matrix(flat[ok]))
+    return q.reshape(*shape, 4), ok.reshape(shape)
+
+
+def _unit_or_nan(q: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Normalise the valid quaternions; NaN elsewhere."""
+    out = np.full(q.shape, np.nan)
+    out[valid] = Q.normalize(q[valid])
+    return out
+
+
+def _read_rotations(p: Path, c: Any, info: dict[str, Any], sha: str, tree: Any) -> Motion:
+    rot = np.asarray(c["data"]["rotations"], dtype=np.float64)  # (4, 4, S, F)
+    n_seg = rot.shape[2]
+    labels = _labels(c, "ROTATION")
+    if len(labels) != n_seg:
+        labels = (labels + [f"segment_{i}" for i in range(n_seg)])[:n_seg]
+    seg_tree = theia_tree() if tree is None else load_tree(tree)
+    match = seg_tree.match(labels, file=p)
+    mats = np.moveaxis(rot, (0, 1), (-2, -1))  # (S, F, 4, 4)
+    seg_q, seg_ok = _matrices_to_quaternions(mats[..., :3, :3])
+    seg_q = Q.make_continuous(np.swapaxes(seg_q, 0, 1), axis=0)  # (F, S, 4)
+    seg_ok = seg_ok.T  # (F, S)
+    translations = np.swapaxes(mats[..., :3, 3], 0, 1).copy()  # (F, S, 3)
+
+    segs = match.segments
+    parents = match.parents
+    g = seg_q[:, segs]  # (F, J, 4)
+    ok = seg_ok[:, segs]
+    has_parent = parents >= 0
+    pq = g[:, np.maximum(parents, 0)]
+    local = np.where(has_parent[None, :, None], Q.multiply(Q.conjugate(pq), g), g)
+    valid = ok & np.where(has_parent[None, :], ok[:, np.maximum(parents, 0)], True)
+    local = Q.make_continuous(_unit_or_nan(local, valid), axis=0)
+
+    # Mean offset of each segment origin in its parent's frame (file units), for display only.
+    t = translations[:, segs]
+    rel = t - t[:, np.maximum(parents, 0)]
+    rel_local = Q.rotate(Q.conjugate(np.where(valid[..., None], pq, np.nan)), rel)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        offsets = np.nanmean(np.where(valid[..., None], rel_local, np.nan), axis=0)
+    offsets = np.where(has_parent[:, None] & np.isfinite(offsets), offsets, 0.0)
+
+    ratio = int(np.asarray(_param(c, "ROTATION", "RATIO", [1])).reshape(-1)[0] or 1)
+    # RATIO fixes how rotation frames interleave with point frames, so POINT:RATE × RATIO is the
+    # rotation rate; ROTATION:RATE is used only without a point rate (ezc3d writes RATE = POINT:RATE
+    # whatever the RATIO unless told otherwise, so it cannot be trusted over RATIO).
+    rate = _rate(_param(c, "POINT", "RATE", [np.nan])) * ratio
+    if not np.isfinite(rate) or rate <= 0:
+        rate = _rate(_param(c, "ROTATION", "RATE", [np.nan]))
+    if not np.isfinite(rate) or rate <= 0:
+        raise ParseError("C3D has no usable ROTATION:RATE or POINT:RATE", file=p)
+    raw = {
+        "kind": "rotations",
+        "sha256": sha,
+        "segment_labels": labels,
+        "segment_index": segs.copy(),
+        "segment_quaternions": seg_q,
+        "segment_valid": seg_ok,
+        "segment_translations": translations,
+        "unlisted_segments": match.unlisted,
+        "tree": seg_tree.as_dict(),
+        "tree_source": seg_tree.source,
+        "rotation_ratio": ratio,
+        "processor": info["processor"],
+    }
+    return Motion(
+        joint_names=match.names,
+        parents=parents,
+        quaternions=local,
+        frame_time=1.0 / rate,
+        offsets=offsets,
+        valid=valid,
+        path=p,
+        format="c3d",
+        raw=raw,
+    )
+
+
+class SegmentOrientations(NamedTuple):
+    """Global segment orientations of a rotation C3D, in file segment order."""
+
+    names: list[str]
+    """``ROTATION:LABELS`` as in the file."""
+    quaternions: NDArray[np.float64]
+    """(F, S, 4) scalar first, sign-continuous, NaN at gaps."""
+    valid: NDArray[np.bool_]
+    """(F, S)."""
+    translations: NDArray[np.float64]
+    """(F, S, 3) segment origins in file units (``POINT:UNITS``), NaN at gaps."""
+
+
+def segment_orientations(motion: Motion) -> SegmentOrientations:
+    """The raw global segment orientations of a Motion read from a ROTATION C3D.
+
+    Frames follow ``motion`` (a frame selection is applied). These are the poses as read; they do
+    not include rotations replaced since.
+    """
+    raw = motion.raw
+    if raw.get("kind") != "rotations":
+        raise MocapError(
+            "segment orientations exist only for C3D files with a ROTATION group", file=motion.path
+        )
+    idx = raw.get("frame_index")
+    sel = slice(None) if idx is None else np.asarray(idx)
+    return SegmentOrientations(
+        list(raw["segment_labels"]),
+        raw["segment_quaternions"][sel],
+        raw["segment_valid"][sel],
+        raw["segment_translations"][sel],
+    )

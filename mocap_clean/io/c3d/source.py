@@ -1,0 +1,111 @@
+"""A C3D as ezc3d parses it: opening a checked file, and reading its parameters and labels."""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...errors import ParseError
+from .structure import check_c3d_structure
+
+
+def _open(path: Path) -> tuple[Any, dict[str, Any], str]:
+    """Check and parse a C3D with ezc3d; return (c3d, structure, sha256 of the bytes)."""
+    import ezc3d
+
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ParseError(f"cannot read: {exc}", file=path) from None
+    info = check_c3d_structure(path, data)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            c = ezc3d.c3d(str(path))
+    except Exception as exc:  # ezc3d raises assorted types (RuntimeError, OSError, ValueError...)
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ParseError(f"not a readable C3D ({msg})", file=path) from None
+    n_labels = len(_labels(c, "POINT"))
+    if n_labels > c["data"]["points"].shape[1]:
+        raise ParseError(
+            f"corrupt C3D: POINT:LABELS names {n_labels} points, the data has "
+            f"{c['data']['points'].shape[1]} (POINT:USED)",
+            file=path,
+        )
+    n_pts = c["data"]["points"].shape[2]
+    if info["frames"] and (info["points"] or c["data"]["analogs"].size) and n_pts < info["frames"]:
+        raise ParseError(
+            f"truncated C3D: {n_pts} frames read, the header declares {info['frames']}", file=path
+        )
+    rot = c["data"].get("rotations")
+    want = info["frames"] * info["rotation_ratio"]
+    if info["rotation_segments"] and rot is not None and rot.ndim == 4 and rot.shape[3] < want:
+        raise ParseError(
+            f"truncated C3D: {rot.shape[3]} rotation frames read, the file declares {want}",
+            file=path,
+        )
+    return c, info, hashlib.sha256(data).hexdigest()
+
+
+def _param(c: Any, group: str, name: str, default: Any = None) -> Any:
+    g = c["parameters"].get(group)
+    if g is None or name not in g or not isinstance(g[name], dict):
+        return default
+    return g[name]["value"]
+
+
+def _labels(c: Any, group: str, name: str = "LABELS") -> list[str]:
+    """A string list parameter with its continuations (LABELS, LABELS2, ...), stripped."""
+    out: list[str] = []
+    first = _param(c, group, name)
+    if first is None:
+        return out
+    out.extend(str(s).strip() for s in first)
+    k = 2
+    while (more := _param(c, group, f"{name}{k}")) is not None:
+        out.extend(str(s).strip() for s in more)
+        k += 1
+    return out
+
+
+def _rate(value: Any) -> float:
+    try:
+        return float(np.asarray(value, dtype=np.float64).reshape(-1)[0])
+    except (TypeError, ValueError, IndexError):
+        return float("nan")
+
+
+def _has_rotations(c: Any) -> bool:
+    rot = c["data"].get("rotations")
+    return rot is not None and rot.ndim == 4 and rot.shape[2] > 0 and rot.shape[3] > 0
+
+
+def _angle_labels(c: Any) -> list[int]:
+    """Indices of the angle points: those POINT:ANGLES lists, else labels ending in 'Angles'."""
+    labels = _labels(c, "POINT")
+    listed = _labels(c, "POINT", "ANGLES")
+    if listed:
+        index = {lab: i for i, lab in enumerate(labels)}
+        idx = [index[a] for a in listed if a in index]
+        if idx:
+            return idx
+    return [i for i, lab in enumerate(labels) if lab.endswith("Angles")]
+
+
+def _describe(c: Any) -> str:
+    labels = _labels(c, "POINT")
+    n_analog = c["data"]["analogs"].shape[1]
+    typed = set()
+    for grp in ("FORCES", "MOMENTS", "POWERS", "SCALARS"):
+        typed.update(_labels(c, "POINT", grp))
+    markers = [lab for lab in labels if lab not in typed]
+    parts = [f"{len(markers)} marker points"]
+    if typed & set(labels):
+        parts.append(f"{len(typed & set(labels))} force/moment/power points")
+    parts.append(f"{n_analog} analog channels")
+    rot = "a ROTATION group with no data" if "ROTATION" in c["parameters"] else "no ROTATION group"
+    return f"{', '.join(parts)}, {rot} and no POINT:ANGLES or *Angles points"

@@ -1,0 +1,54 @@
+"""Every format writer refuses to write over the motion's own input, called directly too."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import FIXTURES, shared_file
+
+from mocap_clean.errors import MocapError
+from mocap_clean.io.bvh import read_bvh, write_bvh
+from mocap_clean.io.c3d import read_c3d, write_c3d
+from mocap_clean.io.tables import read_mot, read_table, write_mot, write_table
+
+CASES = [
+    ("bvh/six_channels.bvh", read_bvh, write_bvh),
+    ("c3d/rotations.c3d", read_c3d, write_c3d),
+    ("tables/take_02_long.csv", read_table, write_table),
+    ("tables/take_02_wide.csv", read_table, write_table),
+]
+
+
+def _refuses(src: Path, tmp_path: Path, read, write) -> None:
+    path = tmp_path / src.name
+    shutil.copyfile(src, path)
+    before = path.read_bytes()
+    motion = read(path)
+    with pytest.raises(MocapError, match="refusing to write over the input file"):
+        write(motion, path, overwrite=True)
+    # Through a symlink too.
+    link = tmp_path / f"link{src.suffix}"
+    link.symlink_to(path)
+    with pytest.raises(MocapError, match="refusing to write over the input file"):
+        write(motion, link, overwrite=True)
+    assert path.read_bytes() == before
+    # Another path is fine.
+    out = write(motion, tmp_path / f"out{src.suffix}")
+    assert out.exists()
+
+
+@pytest.mark.parametrize(("name", "read", "write"), CASES, ids=[c[0] for c in CASES])
+def test_writers_refuse_their_input(tmp_path: Path, name: str, read, write) -> None:
+    _refuses(FIXTURES / name, tmp_path, read, write)
+
+
+@pytest.mark.shared_data
+def test_mot_writer_refuses_its_input(tmp_path: Path) -> None:
+    _refuses(
+        Path(shared_file("tables", "opensim_subject02_running_ik.mot")),
+        tmp_path,
+        read_mot,
+        write_mot,
+    )
