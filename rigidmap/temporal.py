@@ -24,6 +24,7 @@ __all__ = [
     "excursion_offsets",
     "excursions",
     "has_strong_step",
+    "swapped_frames",
 ]
 
 
@@ -36,19 +37,22 @@ class TemporalRule:
     steps on each side of it)`` (per frame), and at gaps (a step across a gap is a break, not a
     jump).
 
-    **Excursions.** Two-sided: up to ``max_merge`` consecutive segments, at most
-    ``max_excursion_s`` in all, between two jumps, whose outer frames join without them
-    (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps). One-sided: one
-    segment of at most ``max_excursion_s`` between a jump and a gap or the take's edge, shorter
-    than the segment across the jump (the motion is the longer part). Two-sided candidates are
-    taken first, then one-sided ones, shortest first, without overlaps; each jump bounds at most
-    one excursion.
+    **Excursions** are at most ``max_share`` of the joint's present frames (the motion is the
+    majority; a glitch is a glitch at any length) and, if set, at most ``max_excursion_s``.
+    Two-sided: up to ``max_merge`` consecutive segments between two jumps, whose outer frames join
+    without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
+    One-sided: one segment between a jump and a gap or the take's edge, shorter than the segment
+    across the jump (the motion is the longer part). Taken without overlaps, each jump bounding at
+    most one excursion: first the runs that jump back (below), then the other two-sided ones, then
+    one-sided ones, shortest first within each.
 
-    **Jumping back.** A two-sided excursion jumps back when both its jumps exceed
-    ``max(strong_min_deg, strong_factor × their typical step)`` and the local-frame offsets to the
-    neighbours at its two ends (``x_first⁻¹·x_before``, ``x_last⁻¹·x_after``) differ by at most the
-    two allowed steps and by at most ``back_share`` × the smaller jump: the run is the motion under
-    one constant offset (a small glitch that stays inside the learned region).
+    **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
+    strong_factor × its typical step)``), however many segments and frames it spans, jumps back when
+    the local-frame offsets to the neighbours at its two ends (``x_first⁻¹·x_before``,
+    ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most ``back_share`` ×
+    the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
+    leaves the learned region). A single segment between two strong jumps that does not move at
+    all, on a joint that does, jumps back too: a pose held while the cameras lost the limb.
 
     **Correction.** An excursion is corrected when at least ``excursion_failing_share`` of its
     frames fail the region test, or when it jumps back, whatever the region test says. Its frames
@@ -67,8 +71,10 @@ class TemporalRule:
     jump_factor: float = 4.0
     #: Steps on each side whose median is the typical step (3 let two flips a frame apart hide).
     step_neighbours: int = 4
-    #: Longest excursion (seconds).
-    max_excursion_s: float = 1.0
+    #: Largest share of the joint's present frames in one excursion (the motion is the majority).
+    max_share: float = 0.5
+    #: Longest excursion (seconds), a user's cap; None: no cap beyond ``max_share``.
+    max_excursion_s: float | None = None
     #: Most consecutive segments in one two-sided excursion (real motion inside a long glitch).
     max_merge: int = 3
     #: Share of an excursion's frames that must fail the region test for it to be corrected.
@@ -87,6 +93,8 @@ class TemporalRule:
                 raise ValueError(f"Expected `{name}` to be an integer >= 1, got {value!r}.")
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name == "max_excursion_s":
+                continue
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"Expected `{f.name}` to be a finite number >= 0, got {value!r}.")
 
@@ -108,19 +116,21 @@ _WORDS_BEFORE = {
         "jump",
         "step > max(jump_min_deg, jump_factor * median of the step_neighbours steps on each side)",
     ),
-    "max_excursion_s": (
+    "max_share": (
         "excursion",
-        "up to max_merge consecutive segments, <= max_excursion_s in all, between two jumps, "
-        "whose outer frames join without them (angle(before, after) <= own path + the two "
-        "allowed steps); or one segment between a jump and a gap/edge, shorter than the segment "
-        "across the jump; two-sided first, shortest first, no overlaps, each jump bounding one "
-        "excursion at most",
+        "<= max_share of the joint's present frames (and <= max_excursion_s if set): up to "
+        "max_merge consecutive segments between two jumps whose outer frames join without them "
+        "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
+        "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
+        "first, then two-sided, then one-sided, shortest first, no overlaps, each jump bounding "
+        "one excursion at most",
     ),
     "strong_min_deg": (
         "jumps_back",
-        "two-sided, both jumps > max(strong_min_deg, strong_factor * their typical step), "
-        "local-frame offsets to the neighbours at both ends within the two allowed steps and "
-        "within back_share * the smaller jump of each other",
+        "any run between two jumps > max(strong_min_deg, strong_factor * their typical step) "
+        "whose local-frame offsets to the neighbours at both ends agree within the two allowed "
+        "steps and within back_share * the smaller jump; or one segment between two such jumps "
+        "that does not move, on a joint that does (a held pose)",
     ),
 }
 _WORDS_AFTER = {
@@ -211,11 +221,18 @@ def excursions(
     right_jump = np.concatenate([jump, [False]])[ends]
     length = rows[ends] - rows[starts] + 1
     path = np.concatenate([[0.0], np.cumsum(step)])
-    max_frames = rule.max_excursion_s / float(frame_time)
+    max_frames = rule.max_share * n
+    if rule.max_excursion_s is not None:
+        max_frames = min(max_frames, rule.max_excursion_s / float(frame_time))
     seg = np.arange(starts.size)
     cand_i, cand_k, cand_back = _two_sided(
         xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong, max_frames, rule
     )
+    # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
+    first_i, first_k = _jumping_back(
+        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong & jump, max_frames,
+        rule,
+    )  # fmt: skip
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -223,12 +240,14 @@ def excursions(
     one = (length <= max_frames) & (
         (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
     )
-    cand_i.append(seg[one])
-    cand_k.append(seg[one])
-    cand_back.append(np.zeros(int(one.sum()), dtype=bool))
-    ci, ck, cb = np.concatenate(cand_i), np.concatenate(cand_k), np.concatenate(cand_back)
-    one_sided = np.arange(ci.size) >= ci.size - int(one.sum())
-    return _take(ci, ck, cb, one_sided, rows, starts, ends, left_jump, right_jump)
+    n_two = sum(c.size for c in cand_i)
+    ci = np.concatenate([first_i, *cand_i, seg[one]])
+    ck = np.concatenate([first_k, *cand_k, seg[one]])
+    cb = np.concatenate(
+        [np.ones(first_i.size, dtype=bool), *cand_back, np.zeros(int(one.sum()), dtype=bool)]
+    )
+    rank = np.repeat([0, 1, 2], [first_i.size, n_two, int(one.sum())])
+    return _take(ci, ck, cb, rank, rows, starts, ends, left_jump, right_jump)
 
 
 def _two_sided(
@@ -282,24 +301,89 @@ def _two_sided(
     return cand_i, cand_k, cand_back
 
 
+#: Most strong jumps of one track paired with each other (a track with more is noise, not glitches).
+_MAX_PAIRED_JUMPS = 2000
+
+
+def _jumping_back(
+    xc: np.ndarray,
+    rows: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    left_jump: np.ndarray,
+    right_jump: np.ndarray,
+    path: np.ndarray,
+    step: np.ndarray,
+    tau: np.ndarray,
+    strong_jump: np.ndarray,
+    max_frames: float,
+    rule: TemporalRule,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Runs between two strong jumps that jump back (offsets agree) or hold a pose: first and
+    last segment of each."""
+    none = np.zeros(0, dtype=np.int64)
+    s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
+    if s.size < 2 or s.size > _MAX_PAIRED_JUMPS:
+        return none, none
+    # Offsets to the neighbour across each jump, seen from the run's side: leaving at s (the run
+    # starts at s + 1) and returning at s (the run ends at s).
+    o_out = Q.multiply(Q.inverse(xc[s + 1]), xc[s])
+    o_ret = Q.multiply(Q.inverse(xc[s]), xc[s + 1])
+    a, b = np.triu_indices(s.size, 1)
+    apart = np.degrees(
+        2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
+    )
+    sa, sb = s[a], s[b]
+    span = rows[sb] - rows[sa + 1] + 1
+    agree = (
+        (span <= max_frames)
+        & (apart <= tau[sa] + tau[sb])
+        & (apart <= rule.back_share * np.minimum(step[sa], step[sb]))
+    )
+    sa, sb = sa[agree], sb[agree]
+    i = np.searchsorted(starts, sa + 1)
+    k = np.searchsorted(ends, sb)
+    # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
+    # on a joint whose typical step is not zero (constant joints hold every pose).
+    frozen = np.zeros(0, dtype=np.int64)
+    if np.median(step) > _STILL_DEG:
+        inner = path[ends] - path[starts]
+        seg_strong_l = left_jump & np.concatenate([[False], strong_jump])[starts]
+        seg_strong_r = right_jump & np.concatenate([strong_jump, [False]])[ends]
+        length = rows[ends] - rows[starts] + 1
+        frozen = np.flatnonzero(
+            seg_strong_l
+            & seg_strong_r
+            & (length >= 2)
+            & (length <= max_frames)
+            & (inner <= _STILL_DEG)
+        )
+    return np.concatenate([i, frozen]), np.concatenate([k, frozen])
+
+
+#: A step below this (degrees) is no motion: the rounding of a repeated pose.
+_STILL_DEG = 1e-6
+
+
 def _take(
     ci: np.ndarray,
     ck: np.ndarray,
     cb: np.ndarray,
-    one_sided: np.ndarray,
+    rank: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
     left_jump: np.ndarray,
     right_jump: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Choose among the candidates (segments ``ci..ck``): the :func:`excursions` result."""
+    """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided,
+    2 one-sided): the :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
-    # Two-sided candidates first (the stronger evidence), shortest first: the glitch itself, not a
-    # stretch of motion around it; no overlaps, and each jump bounds one excursion at most (the
-    # clean frame between two flips, or a stretch between two glitches, is not one itself).
-    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], one_sided))
+    # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
+    # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
+    # frame between two flips, or a stretch between two glitches, is not one itself).
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], rank))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs = [], [], []
     for i, k, b in zip(ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), strict=True):
@@ -399,3 +483,46 @@ def excursion_offsets(
     u = np.where(counts[member] > 1, (idx - starts[member]) / span, 0.5)
     off = Q.slerp(o_l[member], o_r[member], u)
     return idx, Q.align_hemisphere(Q.multiply(xc[idx], off), x[idx])
+
+
+def swapped_frames(
+    a: np.ndarray, b: np.ndarray, rows: np.ndarray, *, rule: TemporalRule = TemporalRule()
+) -> np.ndarray:
+    """Frames where two joints' rotations are exchanged (a left/right labelling swap).
+
+    A labelling swap shows on both tracks at once: at the same step each jumps (by the rule's jump
+    test) and lands where the other one was going (the cross steps ``angle(a_t, b_t+1)`` and
+    ``angle(b_t, a_t+1)`` are within each track's allowed step). Every such step toggles the
+    labelling; the state held by fewer frames is the swapped one (the labels are right most of
+    the time).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (n, 4)
+        The two joints' rotations on the frames where both are present, in frame order.
+    rows : ndarray of int, shape (n,)
+        Their frame indices (a difference > 1 is a gap: no swap is seen across it).
+    rule : TemporalRule
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where the rotations of ``a`` and ``b`` are exchanged.
+    """
+    n = a.shape[0]
+    out = np.zeros(n, dtype=bool)
+    if n < 2:
+        return out
+    a, b = Q.make_continuous(a), Q.make_continuous(b)
+    one = np.diff(rows) == 1
+    toggle = one.copy()
+    for p, q in ((a, b), (b, a)):
+        step = np.degrees(Q.angle(p[:-1], p[1:]))
+        typical = np.nan_to_num(_nanmedian_rows(_windows(step, rule.step_neighbours)))
+        tau = np.maximum(rule.jump_min_deg, rule.jump_factor * typical)
+        cross = np.degrees(Q.angle(p[:-1], q[1:]))
+        toggle &= (step > tau) & (cross <= tau)
+    if not toggle.any():
+        return out
+    state = np.concatenate([[0], np.cumsum(toggle)]) % 2 == 1
+    return state if 2 * int(state.sum()) < n else ~state

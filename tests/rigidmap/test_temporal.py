@@ -16,6 +16,7 @@ from rigidmap.temporal import (
     excursion_offsets,
     excursions,
     has_strong_step,
+    swapped_frames,
 )
 
 
@@ -167,3 +168,66 @@ def test_corrected_excursions_and_their_offsets():
     idx, y = excursion_offsets(x, xc, group, pick, left, right)
     assert idx.tolist() == [50, 51, 52, 53]
     assert np.degrees(Q.angle(y, clean[idx])).max() < 2.5  # within the two spin steps
+
+
+def _wander(n: int, seed: int = 0, deg_per_frame: float = 1.0) -> np.ndarray:
+    """A smooth random motion: a rotation vector drifting at about ``deg_per_frame``."""
+    rng = np.random.default_rng(seed)
+    v = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    v = np.cumsum(v / np.linalg.norm(v, axis=1, keepdims=True), axis=0)
+    return Q.exp_map(np.deg2rad(deg_per_frame) * 0.3 * v)
+
+
+@pytest.mark.parametrize("seconds", [0.05, 1.5, 4.0, 9.0])
+def test_a_constant_offset_run_of_any_length_jumps_back(seconds):
+    rate = 60
+    x = _wander(20 * rate)
+    first = 3 * rate
+    last = first + max(1, int(seconds * rate)) - 1
+    found = _found(_offset(x, slice(first, last + 1), 90.0), 1 / rate)
+    assert (first, last, True, True, True) in found
+
+
+def test_the_user_cap_in_seconds_applies():
+    rate = 60
+    y = _offset(_wander(20 * rate), slice(120, 420), 90.0)  # 5 s
+    assert any(f[:2] == (120, 419) for f in _found(y, 1 / rate))
+    group, *_ = excursions(y, np.arange(y.shape[0]), 1 / rate, rule=TemporalRule(max_excursion_s=2))
+    assert not (group[120:420] >= 0).all()
+
+
+def test_an_offset_over_most_of_the_take_is_the_motion():
+    x = _wander(600)
+    found = _found(_offset(x, slice(100, 500), 90.0))
+    # The offset stretch is the majority: it is the motion, and the two edge pieces are the
+    # one-sided excursions (corrected only if they fail the region test).
+    assert found == [(0, 99, False, True, False), (500, 599, True, False, False)]
+
+
+def test_a_held_pose_between_two_strong_jumps_jumps_back():
+    x = _wander(900, deg_per_frame=2.0)
+    y = x.copy()
+    y[300:420] = Q.multiply(x[299], Q.exp_map(np.deg2rad(60.0) * np.array([0.0, 1.0, 0.0])))
+    assert (300, 419, True, True, True) in _found(y)
+
+
+def test_a_constant_joint_holds_its_pose_without_a_glitch():
+    x = np.repeat(Q.identity(1), 300, axis=0)
+    x[100:110] = Q.exp_map(np.deg2rad(60.0) * np.array([[1.0, 0.0, 0.0]]))
+    assert all(not f[4] for f in _found(x) if f[:2] != (100, 109))
+
+
+def test_a_labelling_swap_is_found_on_both_tracks():
+    a = _wander(600, seed=1)
+    b = Q.multiply(_wander(600, seed=2), Q.exp_map(np.deg2rad(70.0) * np.array([0.0, 0.0, 1.0])))
+    rows = np.arange(600)
+    assert not swapped_frames(a, b, rows).any()
+    sa, sb = a.copy(), b.copy()
+    sa[200:260], sb[200:260] = b[200:260], a[200:260]
+    np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(200, 260))
+    # Through the take's edge: the labels are right for most of the take.
+    sa, sb = a.copy(), b.copy()
+    sa[500:], sb[500:] = b[500:], a[500:]
+    np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(500, 600))
+    # A jump of one track alone is no swap.
+    assert not swapped_frames(_offset(a, slice(200, 260), 90.0), b, rows).any()
