@@ -37,8 +37,9 @@ class TemporalRule:
     steps on each side of it)`` (per frame), and at gaps (a step across a gap is a break, not a
     jump).
 
-    **Excursions** are at most ``max_share`` of the joint's present frames (the motion is the
-    majority; a glitch is a glitch at any length) and, if set, at most ``max_excursion_s``.
+    **Excursions** have no length limit but the user's ``max_excursion_s`` (a glitch is a glitch
+    at any length), except that one that jumps back on temporal evidence alone, or a one-sided
+    one, is at most ``max_share`` of the joint's present frames (the motion is the majority).
     Two-sided: up to ``max_merge`` consecutive segments between two jumps, whose outer frames join
     without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
     One-sided: one segment between a jump and a gap or the take's edge, shorter than the segment
@@ -118,7 +119,8 @@ _WORDS_BEFORE = {
     ),
     "max_share": (
         "excursion",
-        "<= max_share of the joint's present frames (and <= max_excursion_s if set): up to "
+        "any length (<= max_excursion_s if set; jumping back or one-sided: <= max_share of the "
+        "joint's present frames): up to "
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
@@ -221,23 +223,27 @@ def excursions(
     right_jump = np.concatenate([jump, [False]])[ends]
     length = rows[ends] - rows[starts] + 1
     path = np.concatenate([[0.0], np.cumsum(step)])
-    max_frames = rule.max_share * n
+    # A run the region test fails may be any length (up to the user's cap); what temporal
+    # evidence alone corrects, or a one-sided piece, is the minority of the joint's frames.
+    max_frames = float(n)
     if rule.max_excursion_s is not None:
         max_frames = min(max_frames, rule.max_excursion_s / float(frame_time))
+    minority = min(max_frames, rule.max_share * n)
     seg = np.arange(starts.size)
     cand_i, cand_k, cand_back = _two_sided(
-        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong, max_frames, rule
-    )
+        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong, max_frames,
+        minority, rule,
+    )  # fmt: skip
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
     first_i, first_k = _jumping_back(
-        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong & jump, max_frames,
+        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong & jump, minority,
         rule,
     )  # fmt: skip
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
     longer_right = np.concatenate([length[1:] > length[:-1], [True]])
-    one = (length <= max_frames) & (
+    one = (length <= minority) & (
         (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
     )
     n_two = sum(c.size for c in cand_i)
@@ -262,6 +268,7 @@ def _two_sided(
     tau: np.ndarray,
     strong: np.ndarray,
     max_frames: float,
+    minority: float,
     rule: TemporalRule,
 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
     """The two-sided candidates, by number of merged segments: first and last segment of each
@@ -290,7 +297,8 @@ def _two_sided(
         o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
         apart = np.degrees(Q.angle(o_l, o_r))
         back = (
-            strong[s_in]
+            (total <= minority)
+            & strong[s_in]
             & strong[s_out]
             & (apart <= tau[s_in] + tau[s_out])
             & (apart <= rule.back_share * np.minimum(step[s_in], step[s_out]))

@@ -196,12 +196,12 @@ def test_the_user_cap_in_seconds_applies():
     assert not (group[120:420] >= 0).all()
 
 
-def test_an_offset_over_most_of_the_take_is_the_motion():
+def test_an_offset_over_most_of_the_take_does_not_jump_back():
     x = _wander(600)
     found = _found(_offset(x, slice(100, 500), 90.0))
-    # The offset stretch is the majority: it is the motion, and the two edge pieces are the
-    # one-sided excursions (corrected only if they fail the region test).
-    assert found == [(0, 99, False, True, False), (500, 599, True, False, False)]
+    # The stretch is an excursion (corrected if the region test fails it), but temporal evidence
+    # alone does not correct the majority of a joint's frames.
+    assert found == [(100, 499, True, True, False)]
 
 
 def test_a_held_pose_between_two_strong_jumps_jumps_back():
