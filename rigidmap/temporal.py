@@ -48,7 +48,8 @@ class TemporalRule:
     one-sided ones, shortest first within each.
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
-    strong_factor × its typical step)``), however many segments and frames it spans, jumps back when
+    strong_factor × its typical step)``) with no strong jump inside, however many segments and
+    frames it spans, jumps back when
     the local-frame offsets to the neighbours at its two ends (``x_first⁻¹·x_before``,
     ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most ``back_share`` ×
     the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
@@ -309,10 +310,6 @@ def _two_sided(
     return cand_i, cand_k, cand_back
 
 
-#: Most strong jumps of one track paired with each other (a track with more is noise, not glitches).
-_MAX_PAIRED_JUMPS = 2000
-
-
 def _jumping_back(
     xc: np.ndarray,
     rows: np.ndarray,
@@ -327,26 +324,32 @@ def _jumping_back(
     max_frames: float,
     rule: TemporalRule,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Runs between two strong jumps that jump back (offsets agree) or hold a pose: first and
-    last segment of each."""
+    """Runs between two consecutive strong jumps that jump back (offsets agree) or hold a pose:
+    first and last segment of each."""
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
-    if s.size < 2 or s.size > _MAX_PAIRED_JUMPS:
+    if s.size < 2:
         return none, none
     # Offsets to the neighbour across each jump, seen from the run's side: leaving at s (the run
     # starts at s + 1) and returning at s (the run ends at s).
     o_out = Q.multiply(Q.inverse(xc[s + 1]), xc[s])
     o_ret = Q.multiply(Q.inverse(xc[s]), xc[s + 1])
-    a, b = np.triu_indices(s.size, 1)
+    # Consecutive strong jumps only: a run with a strong jump inside it is not one offset (and
+    # pairing every jump with every other finds offsets that agree by chance on long takes).
+    a, b = np.arange(s.size - 1), np.arange(1, s.size)
     apart = np.degrees(
         2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
     )
     sa, sb = s[a], s[b]
     span = rows[sb] - rows[sa + 1] + 1
+    # The frames on either side join without the run (as for any two-sided excursion): a
+    # constant offset keeps the run's own path, so a real glitch always passes this.
+    bridge = np.degrees(Q.angle(xc[sa], xc[sb + 1]))
     agree = (
         (span <= max_frames)
         & (apart <= tau[sa] + tau[sb])
         & (apart <= rule.back_share * np.minimum(step[sa], step[sb]))
+        & (bridge <= path[sb] - path[sa + 1] + tau[sa] + tau[sb])
     )
     sa, sb = sa[agree], sb[agree]
     i = np.searchsorted(starts, sa + 1)
