@@ -12,6 +12,10 @@ are drained with ``concurrent.futures.wait``.
 
 A file that fails (a :class:`~mocap_clean.MocapError` while reading or cleaning it, or a worker that dies
 while holding it) is recorded in the manifest with a one-line error and the batch goes on.
+
+Every cleaning option (halvings, joints, what happens to novel motion: ``novel``) and the reader
+options are covered by the configuration hash each manifest row records (:func:`config_hash`):
+changing one cleans the files again.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from typing import Any
 import pandas as pd
 
 from . import __version__
-from .cleanup import clean
+from .cleanup import NOVEL_MODES, clean
 from .engines import Engine, make_engine, run_tasks
 from .errors import ConfigError, MocapError, one_line
 from .io import normalise_read_options, read_motion, write_motion
@@ -89,6 +93,10 @@ class BatchResult:
     dry_run : bool
     seconds : float
         Wall time of the whole batch.
+    written : list of Path
+        The cleaned files written.
+    novel : {"report", "correct"}
+        What the batch did with novel cells (:func:`mocap_clean.cleanup.clean`).
     """
 
     out_dir: Path
@@ -98,6 +106,7 @@ class BatchResult:
     dry_run: bool = False
     seconds: float = 0.0
     written: list[Path] = field(default_factory=list)
+    novel: str = "report"
 
     def count(self, status: str) -> int:
         """Number of files with the given manifest status."""
@@ -121,6 +130,37 @@ class BatchResult:
         if not len(self.frames):
             return 0
         return int(self.frames["corrected"].sum())
+
+    def _cells(self, mask: Callable[[pd.DataFrame], Any]) -> int:
+        return int(mask(self.frames).sum()) if len(self.frames) else 0
+
+    @property
+    def n_novel(self) -> int:
+        """Number of novel cells (smooth motion outside the learned region), corrected or not."""
+        return self._cells(lambda f: f["novel"])
+
+    @property
+    def n_novel_corrected(self) -> int:
+        """Number of novel cells corrected (``novel="correct"``)."""
+        return self._cells(lambda f: f["novel"] & f["corrected"])
+
+    @property
+    def n_glitches_corrected(self) -> int:
+        """Number of corrected cells that are not novel (the glitches)."""
+        return self._cells(lambda f: f["corrected"] & ~f["novel"])
+
+    @property
+    def n_glitch_files(self) -> int:
+        """Number of files with some corrected glitch cell."""
+        if not len(self.frames):
+            return 0
+        f = self.frames
+        return int(f.loc[f["corrected"] & ~f["novel"], "file"].nunique())
+
+    @property
+    def n_one_sided(self) -> int:
+        """Number of cells of corrected excursions with a jump on one side only."""
+        return self._cells(lambda f: f["one_sided"])
 
     @property
     def exit_code(self) -> int:
@@ -146,6 +186,11 @@ class BatchResult:
             "planned": self.count(STATUS_PLANNED),
             "corrected_cells": self.n_corrected,
             "unresolved_cells": self.n_unresolved,
+            "novel": self.novel,
+            "novel_cells": self.n_novel,
+            "novel_corrected_cells": self.n_novel_corrected,
+            "glitch_corrected_cells": self.n_glitches_corrected,
+            "one_sided_cells": self.n_one_sided,
             "seconds": round(self.seconds, 3),
             "exit_code": self.exit_code,
             "manifest": rows.to_dict(orient="records"),
@@ -158,16 +203,19 @@ def config_hash(
     halvings: int,
     joints: Sequence[str] | None,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
+    novel: str = "report",
 ) -> str:
     """The hash that decides whether an earlier output is still up to date.
 
-    It covers the model (``ModelSet.config_hash()``), the cleaning options and the reader options;
-    the tool version is recorded beside it in the manifest but does not invalidate outputs.
+    It covers the model (``ModelSet.config_hash()``), the cleaning options (``halvings``,
+    ``joints``, ``novel``) and the reader options; the tool version is recorded beside it in the
+    manifest but does not invalidate outputs.
     """
     payload = {
         "model": model_hash,
         "halvings": int(halvings),
         "joints": None if joints is None else sorted(joints),
+        "novel": str(novel),
     }
     if read_options:
         payload["read"] = {k: dict(v) for k, v in sorted(read_options.items())}
@@ -189,6 +237,7 @@ class _Task:
     model_hash: str
     halvings: int
     joints: tuple[str, ...] | None
+    novel: str
     sha256: str
     config_hash: str
     read_options: tuple[tuple[str, Any], ...]
@@ -274,7 +323,14 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
         models = _worker_models(task.model_dir, task.model_hash)
         motion = read_motion(task.input, **dict(task.read_options))
         joints = list(task.joints) if task.joints is not None else None
-        result = clean(motion, models, halvings=task.halvings, joints=joints, file=task.label)
+        result = clean(
+            motion,
+            models,
+            halvings=task.halvings,
+            joints=joints,
+            file=task.label,
+            novel=task.novel,
+        )
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
         output.parent.mkdir(parents=True, exist_ok=True)
@@ -371,6 +427,7 @@ def clean_batch(
     overwrite: bool = False,
     halvings: int = 20,
     joints: Sequence[str] | None = None,
+    novel: str = "report",
     progress: bool = True,
     recursive: bool = True,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
@@ -403,6 +460,10 @@ def clean_batch(
         Dichotomic halvings of the correction.
     joints : sequence of str, optional
         Clean only these modelled joints.
+    novel : {"report", "correct"}
+        What happens to novel cells (smooth motion outside the learned region): reported and left
+        as they are (default), or corrected like the other invalid cells
+        (:func:`mocap_clean.cleanup.clean`). Part of the configuration hash.
     progress : bool
         Show a progress bar (rich, on stderr).
     read_options : mapping, optional
@@ -422,7 +483,7 @@ def clean_batch(
         in the manifest.
     """
     t_start = time.perf_counter()
-    _check_options(engine, workers, halvings, scheduler)
+    _check_options(engine, workers, halvings, scheduler, novel)
     workers = int(workers)
     out_dir = Path(out_dir)
     model_path = Path(model_dir)
@@ -434,7 +495,9 @@ def clean_batch(
     if joints is not None:
         joints = _check_joints(joints, models, model_path)
     options = normalise_read_options(read_options)
-    chash = config_hash(model_hash, halvings=halvings, joints=joints, read_options=options)
+    chash = config_hash(
+        model_hash, halvings=halvings, joints=joints, read_options=options, novel=novel
+    )
 
     files = discover_inputs(inputs, recursive=recursive, exclude=[out_dir, model_path])
     outputs = [out_dir / f.relative for f in files]
@@ -449,6 +512,7 @@ def clean_batch(
         model_hash=model_hash,
         halvings=int(halvings),
         joints=None if joints is None else tuple(joints),
+        novel=novel,
         sha256="",
         config_hash=chash,
         read_options=(),
@@ -485,10 +549,13 @@ def clean_batch(
         dry_run=dry_run,
         seconds=time.perf_counter() - t_start,
         written=sorted(parts.written),
+        novel=novel,
     )
 
 
-def _check_options(engine: str, workers: int, halvings: int, scheduler: str | None) -> None:
+def _check_options(
+    engine: str, workers: int, halvings: int, scheduler: str | None, novel: str
+) -> None:
     if engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r}; expected one of {', '.join(ENGINES)}")
     if int(workers) < 1:
@@ -497,6 +564,8 @@ def _check_options(engine: str, workers: int, halvings: int, scheduler: str | No
         raise ConfigError(f"halvings must be 0 or more, got {halvings}")
     if scheduler is not None and engine != "dask":
         raise ConfigError("a scheduler address needs the dask engine (--engine dask)")
+    if novel not in NOVEL_MODES:
+        raise ConfigError(f"novel must be one of {', '.join(NOVEL_MODES)}, got {novel!r}")
 
 
 def _check_joints(joints: Sequence[str], models: ModelSet, model_path: Path) -> list[str]:

@@ -4,11 +4,17 @@
 corrected cells changed (through :meth:`Motion.replace_rotations`, so writers rewrite only those
 cells), a long table with one row per frame × modelled joint (columns :data:`FRAMES_DTYPES`) and
 each joint's node coverage.
+
+What happens to **novel** cells (smooth motion outside the learned region, not a glitch) is the
+user's choice: ``clean(..., novel="report")`` (the default) reports them and leaves them as they
+are; ``novel="correct"`` corrects them with the joint map's correction like the other invalid
+cells (they stay ``novel`` True in the table, so they can be told from corrected glitches).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -29,7 +35,11 @@ from rigidmap.temporal import (
 from .models import ModelSet
 from .motion import Motion
 
-__all__ = ["FRAMES_DTYPES", "CleanResult", "clean", "node_coverage"]
+__all__ = ["FRAMES_DTYPES", "NOVEL_MODES", "CleanResult", "clean", "node_coverage"]
+
+#: What :func:`clean` does with novel cells: ``"report"`` (report them, leave them as they are;
+#: the default) or ``"correct"`` (correct them with the map's correction, still marked novel).
+NOVEL_MODES: tuple[str, ...] = ("report", "correct")
 
 #: dtypes of the frames table, in column order.
 FRAMES_DTYPES: dict[str, str] = {
@@ -43,6 +53,7 @@ FRAMES_DTYPES: dict[str, str] = {
     "novel": "bool",
     "corrected": "bool",
     "unresolved": "bool",
+    "one_sided": "bool",
     "correction_deg": "float64",
     "halvings": "int32",
 }
@@ -60,6 +71,14 @@ class CleanResult:
         One row per frame × joint, frame-major (all joints of frame 0, then frame 1, ...), with
         the columns of :data:`FRAMES_DTYPES`. ``distance``, ``threshold`` and ``correction_deg``
         are in degrees; ``distance`` is the map's (region) distance of the input.
+        ``gap``: no data (never tested or filled). ``valid``: passes the region test outside any
+        corrected excursion. ``novel``: fails the test outside the corrected excursions (smooth
+        motion the training did not show); with ``novel="correct"`` such a cell is also
+        ``corrected`` (still ``novel`` True: ``novel & corrected`` are the novel cells corrected).
+        ``corrected``: its rotation was replaced. ``unresolved``: the correction still fails
+        the test, nothing written. ``one_sided``: the cell lies in a corrected excursion that
+        has a jump on one side only (a jump out, then a gap or the take's edge): corrected on
+        one-sided temporal evidence, like the others (the flag only says so).
         ``correction_deg`` is the angle between the written rotation and the original: 0 for
         valid and for unresolved and uncorrected novel cells (nothing written), NaN for gaps.
         ``halvings`` is the number the correction used (also for unresolved cells), 0 for valid
@@ -70,7 +89,8 @@ class CleanResult:
         (joints without present frames are left out; empty with ``coverage=False``).
     temporal : dict
         The temporal rule applied: :meth:`TemporalRule.record` with ``enabled`` (True, False, or
-        ``"local-method maps"``) and ``correct_novel``.
+        ``"local-method maps"``), ``novel_mode`` (the ``novel`` argument) and ``correct_novel``
+        (``novel_mode == "correct"``).
     """
 
     motion: Motion
@@ -87,6 +107,7 @@ class _JointCells:
     good: np.ndarray  # passes the region test, outside any corrected excursion
     resolved: np.ndarray  # the correction (when one was computed) passes the test
     novel: np.ndarray  # fails the test outside the corrected excursions
+    one_sided: np.ndarray  # in a corrected excursion with a jump on one side only
     quaternions: np.ndarray  # the corrected rotations (the input where nothing was corrected)
     correction_deg: np.ndarray
     halvings: np.ndarray
@@ -107,8 +128,9 @@ def clean(
     coverage: bool = True,
     aliases: Mapping[str, str] | None = None,
     temporal: bool | None = None,
-    correct_novel: bool = False,
+    novel: str = "report",
     rule: TemporalRule = TemporalRule(),
+    correct_novel: bool | None = None,
 ) -> CleanResult:
     """Test every frame of every modelled joint and correct the invalid ones.
 
@@ -144,15 +166,21 @@ def clean(
         Default: for the joints whose map has a local boundary (the local method), not for
         paper-method maps (the paper's cleanup, unchanged). Cells of the corrected excursions are
         ``valid`` False, ``corrected`` True; a cell that fails the region test outside them is
-        ``novel`` True, ``valid`` False, and not corrected unless ``correct_novel`` (with
+        ``novel`` True, ``valid`` False, and not corrected unless ``novel="correct"`` (with
         local-method maps their correction is then not even computed, so ``unresolved`` is False
         for them; otherwise it reports whether the map's correction of the cell would fail).
+        Cells of a corrected excursion with a jump on one side only are ``one_sided`` True.
         False: the map's test and correction alone (every failing cell is corrected; ``novel``
-        all False).
-    correct_novel : bool
-        Also correct novel cells with the map's correction (default False).
+        and ``one_sided`` all False).
+    novel : {"report", "correct"}
+        What happens to novel cells (:data:`NOVEL_MODES`): ``"report"`` (default) reports them
+        and leaves them as they are; ``"correct"`` corrects them with the map's correction like
+        the other invalid cells (``corrected`` True, or ``unresolved`` when that correction
+        fails; ``novel`` stays True). The corrected excursions are the same in both modes.
     rule : TemporalRule
         The temporal rule's values.
+    correct_novel : bool, optional
+        Deprecated: ``correct_novel=True`` is ``novel="correct"``.
 
     Returns
     -------
@@ -163,7 +191,10 @@ def clean(
     ------
     SkeletonMismatchError
         If the skeletons differ; :class:`MocapError` for an unknown joint.
+    ValueError
+        For a ``novel`` mode not in :data:`NOVEL_MODES`.
     """
+    correct_novel = _correct_novel(novel, correct_novel)
     names = models.check(motion, joints, aliases=aliases)
     columns = models.joint_indices(motion, names, aliases=aliases)
     n_f, n_j = motion.n_frames, len(names)
@@ -174,7 +205,8 @@ def clean(
     valid = np.zeros((n_j, n_f), dtype=bool)
     corrected = np.zeros((n_j, n_f), dtype=bool)
     unresolved = np.zeros((n_j, n_f), dtype=bool)
-    novel = np.zeros((n_j, n_f), dtype=bool)
+    novel_cells = np.zeros((n_j, n_f), dtype=bool)
+    one_sided = np.zeros((n_j, n_f), dtype=bool)
     correction = np.full((n_j, n_f), np.nan)
     used = np.zeros((n_j, n_f), dtype=np.int32)
     cov: dict[str, float] = {}
@@ -202,7 +234,8 @@ def clean(
         valid[k, at] = good
         corrected[k, at] = fix
         unresolved[k, at] = ~good & ~cells.resolved  # a correction was attempted and fails
-        novel[k, at] = cells.novel
+        novel_cells[k, at] = cells.novel
+        one_sided[k, at] = cells.one_sided
         correction[k, at] = np.where(fix, cells.correction_deg, 0.0)
         used[k, at] = np.where(good, 0, cells.halvings).astype(np.int32)
         if fix.any():
@@ -225,9 +258,10 @@ def clean(
         "distance": distance,
         "threshold": threshold,
         "valid": valid,
-        "novel": novel,
+        "novel": novel_cells,
         "corrected": corrected,
         "unresolved": unresolved,
+        "one_sided": one_sided,
         "correction_deg": correction,
         "halvings": used,
     }
@@ -235,9 +269,26 @@ def clean(
     record = {
         **rule.record(),
         "enabled": "local-method maps" if temporal is None else bool(temporal),
+        "novel_mode": "correct" if correct_novel else "report",
         "correct_novel": correct_novel,
     }
     return CleanResult(motion=cleaned, frames=table, coverage=cov, temporal=record)
+
+
+def _correct_novel(novel: str, correct_novel: bool | None) -> bool:
+    """Whether :func:`clean` corrects novel cells, from ``novel`` and the deprecated flag."""
+    if novel not in NOVEL_MODES:
+        raise ValueError(f"Expected `novel` to be one of {', '.join(NOVEL_MODES)}, got {novel!r}.")
+    if correct_novel is None:
+        return novel == "correct"
+    warnings.warn(
+        'clean(correct_novel=...) is deprecated; use novel="correct" or novel="report"',
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    if novel == "correct" and not correct_novel:
+        raise ValueError('novel="correct" contradicts correct_novel=False; pass only `novel`.')
+    return bool(correct_novel) or novel == "correct"
 
 
 def _node_coverage(rm: object, node: np.ndarray | None, x: np.ndarray) -> float:
@@ -305,6 +356,7 @@ def _clean_joint(
         good=np.asarray(res.valid, dtype=bool),
         resolved=np.asarray(res.resolved, dtype=bool),
         novel=np.zeros(rows.size, dtype=bool),
+        one_sided=np.zeros(rows.size, dtype=bool),
         quaternions=np.asarray(res.quaternions, dtype=np.float64),
         correction_deg=np.degrees(np.asarray(res.correction, dtype=np.float64)),
         halvings=np.asarray(res.halvings),
@@ -328,7 +380,8 @@ def _apply_temporal(
 ) -> None:
     """Apply the temporal rule to one joint's cells in place (``x`` aligned, in frame order;
     ``xc = make_continuous(x)``): the corrected excursions get their offsets and the map's
-    correction, the failing frames outside them become novel."""
+    correction, the failing frames outside them become novel; the frames of a corrected excursion
+    with a jump on one side only are marked one-sided."""
     group, left, right, back = excursions(x, rows, frame_time, rule=rule, continuous=xc)
     pick = corrected_excursions(group, back, ~cells.good, rule)
     in_exc = np.isin(group, pick)
@@ -336,6 +389,7 @@ def _apply_temporal(
     cells.good = cells.good & ~in_exc
     if not pick.size:
         return
+    cells.one_sided = np.isin(group, pick[left[pick] != right[pick]])
     idx, y = excursion_offsets(x, xc, group, pick, left, right)
     res = rm.correct(y, halvings=halvings)
     fixed = np.asarray(res.quaternions, dtype=np.float64)

@@ -178,6 +178,13 @@ class Method(enum.StrEnum):
     DEFAULT = "default"  # the old name of "local", still accepted
 
 
+class Novel(enum.StrEnum):
+    """What ``clean`` does with novel motion (:data:`mocap_clean.cleanup.NOVEL_MODES`)."""
+
+    REPORT = "report"  # report it, leave it as it is (the default)
+    CORRECT = "correct"  # correct it like a glitch (still reported as novel)
+
+
 # Options shared by several commands.
 ReadOption = Annotated[
     list[str] | None,
@@ -201,6 +208,14 @@ DryRunFlag = Annotated[
 ]
 ForceFlag = Annotated[
     bool, typer.Option("--force", help="Redo the work even when its outputs are up to date.")
+]
+NovelOption = Annotated[
+    Novel,
+    typer.Option(
+        "--novel",
+        help="Novel motion (smooth, outside the learned region): report it and leave it as it "
+        'is ("report", the default) or correct it like a glitch ("correct").',
+    ),
 ]
 
 
@@ -339,6 +354,7 @@ def clean(
     ] = None,
     halvings: Annotated[int, typer.Option(help="Halvings of the dichotomic correction.")] = 20,
     joints: JointsOption = None,
+    novel: NovelOption = Novel.REPORT,
     force: ForceFlag = False,
     overwrite: OverwriteFlag = False,
     dry_run: DryRunFlag = False,
@@ -360,6 +376,7 @@ def clean(
         overwrite=overwrite,
         halvings=halvings,
         joints=_split(joints),
+        novel=novel.value,
         read_options=_read_options(read_option),
     )
     for file, error in result.failures:
@@ -385,6 +402,35 @@ def _print_batch(result: Any, console: Any) -> None:
         f"{info['unresolved_cells']} unresolved ({result.seconds:.1f} s)"
     )
     console.print(f"reports in {result.out_dir} (mocap-clean report {result.out_dir})")
+    console.print(_outcome_line(result), markup=False, highlight=False)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def _outcome_line(result: Any) -> str:
+    """The plain closing line of ``clean``: glitch cells corrected, and novel motion (left as it
+    is, or corrected as asked) when there was some."""
+    glitches, files = result.n_glitches_corrected, result.n_glitch_files
+    line = (
+        f"{_plural(glitches, 'glitch cell')} corrected in {_plural(files, 'file')}"
+        if glitches
+        else "no glitch cells corrected"
+    )
+    novel, fixed = result.n_novel, result.n_novel_corrected
+    if fixed:
+        line += (
+            f"; {_plural(fixed, 'cell')} of new motion outside the model corrected as asked "
+            "(--novel correct)"
+        )
+    if novel - fixed:
+        line += (
+            f"; {_plural(novel - fixed, 'cell')} of new motion outside the model left as "
+            + ("they are" if novel - fixed > 1 else "it is")
+            + " (see report)"
+        )
+    return line
 
 
 # --------------------------------------------------------------------------------- report
@@ -401,7 +447,14 @@ def report(
     json_out: JsonFlag = False,
 ) -> None:
     """Summarise the reports of an output folder (and plot them with --plots)."""
-    from .reports import STATUS_FAILED, plot_reports, print_summary, read_reports
+    from .reports import (
+        STATUS_FAILED,
+        count_rows,
+        plot_reports,
+        print_summary,
+        read_reports,
+        summarize,
+    )
 
     tables = read_reports(out_dir)
     written: list[Path] = []
@@ -417,11 +470,21 @@ def report(
     unresolved = int(frames["unresolved"].sum()) if frames is not None else 0
     if json_out:
         summary = tables.get("summary")
+        counted = summary if summary is not None or frames is None else summarize(frames)
+
+        def counts(by: str) -> list[dict[str, Any]]:
+            """Cell counts per file or per joint (from the summary, else the frames)."""
+            if counted is None or not len(counted):
+                return []
+            return count_rows(counted, by).reset_index().to_dict(orient="records")
+
         _print_json(
             {
                 "out_dir": str(out_dir),
                 "failed": failed,
                 "unresolved_cells": unresolved,
+                "files": counts("file"),
+                "joints": counts("joint"),
                 "summary": [] if summary is None else summary.to_dict(orient="records"),
                 "manifest": [] if manifest is None else manifest.to_dict(orient="records"),
                 "plots": [str(p) for p in written],

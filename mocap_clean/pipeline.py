@@ -30,6 +30,8 @@ pipeline does at least one of train and clean)::
     scheduler = "tcp://host:8786"   # dask only; default a local cluster
     halvings = 20
     joints = []                     # clean only these joints (default: all modelled)
+    novel = "report"                # novel motion (smooth, outside the learned region): "report"
+                                    # leaves it as it is, "correct" corrects it like a glitch
 
     [report]
     plots = false                   # true: PNG plots (needs the plot extra)
@@ -51,6 +53,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .batch import ENGINES, BatchResult, clean_batch
+from .cleanup import NOVEL_MODES
 from .errors import ConfigError, ModelError
 from .io import READERS, normalise_read_options, read_motion
 from .io.atomic import check_not_input
@@ -369,6 +372,7 @@ class CleanStep:
     scheduler: str | None = None
     halvings: int = 20
     joints: list[str] | None = None
+    novel: str = "report"
 
 
 @dataclass
@@ -574,6 +578,7 @@ def _clean_section(p: Path, data: Any, train: TrainStep | None) -> CleanStep:
         scheduler=c.string("scheduler", None),
         halvings=c.integer("halvings", 20, 0),
         joints=c.strings("joints") or None,
+        novel=c.string("novel", "report", choices=NOVEL_MODES),
     )
     if clean.scheduler is not None and clean.engine != "dask":
         c.fail("scheduler", 'needs engine = "dask"')
@@ -703,6 +708,7 @@ def run_pipeline(
             overwrite=overwrite,
             halvings=c.halvings,
             joints=c.joints,
+            novel=c.novel,
             progress=progress,
             read_options=pipe.read_options,
         )

@@ -3,6 +3,11 @@
 Tables are long form (one row per frame × joint, per file × joint, per input file). Parquet files carry
 schema metadata: the tool version, the quaternion convention (``"wxyz, scalar first"``) and the angle
 units (degrees); they read with pandas, pyarrow and duckdb alike.
+
+``frames.parquet`` has the columns of :data:`mocap_clean.cleanup.FRAMES_DTYPES`, described in
+:class:`mocap_clean.cleanup.CleanResult` (among them ``novel``, smooth motion outside the learned
+region, and ``one_sided``, a cell corrected on one-sided temporal evidence). ``summary.parquet``
+counts them per file × joint (:func:`summarize`).
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ __all__ = [
     "STATUS_PLANNED",
     "STATUS_SKIPPED",
     "SUMMARY_COLUMNS",
+    "SUMMARY_COUNTS",
+    "count_rows",
     "plot_reports",
     "print_summary",
     "read_reports",
@@ -62,6 +69,7 @@ SCHEMAS: dict[str, pa.Schema] = {
             ("novel", pa.bool_()),
             ("corrected", pa.bool_()),
             ("unresolved", pa.bool_()),
+            ("one_sided", pa.bool_()),
             ("correction_deg", pa.float64()),
             ("halvings", pa.int32()),
         ]
@@ -71,10 +79,14 @@ SCHEMAS: dict[str, pa.Schema] = {
             ("file", pa.string()),
             ("joint", pa.string()),
             ("frames", pa.int64()),
+            ("tested", pa.int64()),
             ("gaps", pa.int64()),
             ("invalid", pa.int64()),
             ("corrected", pa.int64()),
             ("unresolved", pa.int64()),
+            ("novel", pa.int64()),
+            ("novel_corrected", pa.int64()),
+            ("one_sided", pa.int64()),
             ("mean_correction_deg", pa.float64()),
             ("max_correction_deg", pa.float64()),
             ("node_coverage", pa.float64()),
@@ -117,6 +129,17 @@ STATUS_FAILED = "failed"
 STATUS_PLANNED = "planned"  # dry run: would be cleaned
 #: the statuses :func:`print_summary` counts, in its order
 MANIFEST_STATUSES = (STATUS_CLEANED, STATUS_FAILED, STATUS_SKIPPED)
+#: the cell counts of a summary row (:func:`summarize`), in column order
+SUMMARY_COUNTS = (
+    "tested",
+    "gaps",
+    "invalid",
+    "corrected",
+    "unresolved",
+    "novel",
+    "novel_corrected",
+    "one_sided",
+)
 
 _UNITS = {
     "frames": {"distance": "degrees", "threshold": "degrees", "correction_deg": "degrees"},
@@ -147,9 +170,14 @@ def summarize(
     Returns
     -------
     DataFrame
-        Columns :data:`SUMMARY_COLUMNS`, in order of first appearance. ``invalid`` counts tested cells
-        that failed the test (``corrected + unresolved``); ``mean/max_correction_deg`` are over the
-        corrected cells (0 when none); ``threshold`` is the joint's threshold in degrees.
+        Columns :data:`SUMMARY_COLUMNS`, in order of first appearance; the cell counts are the
+        sums of the frames table's flags. ``frames``: rows (frames of the take); ``tested``:
+        cells with data (``frames - gaps``); ``invalid``: tested cells not ``valid``
+        (``corrected + unresolved`` + the novel cells left as they are); ``novel``: novel cells
+        (corrected or not); ``novel_corrected``: those corrected (``novel="correct"``; they are
+        also counted in ``corrected``); ``one_sided``: cells of corrected excursions with a jump
+        on one side only. ``mean/max_correction_deg`` are over the corrected cells (0 when
+        none); ``threshold`` is the joint's threshold in degrees.
     """
     missing = [c for c in FRAMES_COLUMNS if c not in frames.columns]
     if missing:
@@ -157,14 +185,19 @@ def summarize(
     coverage = coverage or {}
     gap = frames["gap"].to_numpy(bool)
     corrected = frames["corrected"].to_numpy(bool)
+    novel = frames["novel"].to_numpy(bool)
     work = pd.DataFrame(
         {
             "file": frames["file"],
             "joint": frames["joint"],
+            "tested": ~gap,
             "gaps": gap,
             "invalid": ~frames["valid"].to_numpy(bool) & ~gap,
             "corrected": corrected,
             "unresolved": frames["unresolved"].to_numpy(bool),
+            "novel": novel,
+            "novel_corrected": novel & corrected,
+            "one_sided": frames["one_sided"].to_numpy(bool),
             "corr": np.where(corrected, frames["correction_deg"].to_numpy(np.float64), np.nan),
             "threshold": frames["threshold"].to_numpy(np.float64),
         }
@@ -172,15 +205,12 @@ def summarize(
     g = work.groupby(["file", "joint"], sort=False, observed=True)
     out = g.agg(
         frames=("gaps", "size"),
-        gaps=("gaps", "sum"),
-        invalid=("invalid", "sum"),
-        corrected=("corrected", "sum"),
-        unresolved=("unresolved", "sum"),
+        **{c: (c, "sum") for c in SUMMARY_COUNTS},
         mean_correction_deg=("corr", "mean"),
         max_correction_deg=("corr", "max"),
         threshold=("threshold", "first"),
     ).reset_index()
-    for c in ("frames", "gaps", "invalid", "corrected", "unresolved"):
+    for c in ("frames", *SUMMARY_COUNTS):
         out[c] = out[c].astype("int64")
     for c in ("mean_correction_deg", "max_correction_deg"):
         out[c] = out[c].fillna(0.0).astype("float64")
@@ -314,6 +344,27 @@ def _summary_of(reports: Mapping[str, pd.DataFrame]) -> pd.DataFrame | None:
     return None
 
 
+def count_rows(summary: pd.DataFrame, by: str) -> pd.DataFrame:
+    """The cell counts of a summary table summed per ``"file"`` or per ``"joint"``.
+
+    Returns
+    -------
+    DataFrame
+        Indexed by ``by``, in order of first appearance: ``frames`` (per file: the take's frames;
+        per joint: summed over the files), ``joints`` (per file) and the counts of
+        :data:`SUMMARY_COUNTS` that ``summary`` has (an older summary may lack some).
+    """
+    if by not in ("file", "joint"):
+        raise ValueError(f"Expected `by` to be 'file' or 'joint', got {by!r}.")
+    counts = [c for c in SUMMARY_COUNTS if c in summary.columns]
+    spec: dict[str, tuple[str, str]] = {"frames": ("frames", "max" if by == "file" else "sum")}
+    if by == "file":
+        spec["joints"] = ("joint", "size")
+    spec.update({c: (c, "sum") for c in counts})
+    out = summary.groupby(by, sort=False).agg(**spec)
+    return out.astype("int64")
+
+
 def print_summary(
     out_dir: str | os.PathLike[str],
     console: Any,
@@ -323,8 +374,11 @@ def print_summary(
 ) -> None:
     """Print the reports of ``out_dir`` as rich tables.
 
-    Per file: frames, invalid, corrected, unresolved and gap cells (summed over joints); per joint, the
-    ``top`` joints with the most invalid cells over all files; and the files that failed.
+    Per file: frames and the cell counts (tested, gaps, invalid, corrected, unresolved, novel,
+    novel corrected when some were, one-sided; summed over joints); per joint, the ``top`` joints
+    with the most invalid cells over all files; a line on novel and one-sided cells; and the
+    files that failed. The tables fit 80 columns for the usual counts (joint names are never
+    cut; long file names fold).
 
     Parameters
     ----------
@@ -343,6 +397,8 @@ def print_summary(
         console.print(_files_table(summary))
         joints = _joints_table(summary, top)
         console.print(joints if joints is not None else "No invalid frames.")
+        for line in _evidence_lines(summary):  # sentences: wrapped at words, not cut
+            console.print(line, markup=False, highlight=False, soft_wrap=False)
     manifest = reports.get("manifest")
     if manifest is not None and len(manifest):
         counts = manifest["status"].value_counts()
@@ -354,79 +410,118 @@ def print_summary(
             console.print(_failed_table(failed))
 
 
-def _files_table(summary: pd.DataFrame) -> Any:
-    """Per file: frames, joints, invalid, corrected, unresolved and gap cells (a rich Table)."""
+#: table header of each count column (two short lines where the word is long: 80 columns)
+_HEADERS = {
+    "frames": "frames",
+    "tested": "tested",
+    "gaps": "gaps",
+    "invalid": "invalid",
+    "corrected": "cor-\nrected",
+    "unresolved": "unre-\nsolved",
+    "novel": "novel",
+    "novel_corrected": "novel\ncorr.",
+    "one_sided": "one-\nsided",
+}
+#: the count columns of the per-file and per-joint tables, in order
+_FILE_COLUMNS = ("frames", "tested", "gaps", "invalid", "corrected", "unresolved", "novel",
+                 "novel_corrected", "one_sided")  # fmt: skip
+_JOINT_COLUMNS = ("tested", "invalid", "corrected", "unresolved", "novel", "novel_corrected",
+                  "one_sided", "gaps")  # fmt: skip
+
+
+def _count_table(title: str, first: str, rows: pd.DataFrame, columns: Sequence[str]) -> Any:
+    """A compact rich Table: ``first`` (the index of ``rows``) and the count ``columns`` present
+    (``novel_corrected`` only when some novel cell was corrected), numbers never cut."""
+    from rich import box
     from rich.table import Table  # rich costs start-up time; tables are only built to print
 
-    per_file = summary.groupby("file", sort=False).agg(
-        joints=("joint", "size"),
-        frames=("frames", "max"),
-        invalid=("invalid", "sum"),
-        corrected=("corrected", "sum"),
-        unresolved=("unresolved", "sum"),
-        gaps=("gaps", "sum"),
-    )
-    t = Table(title=f"Cleaned files ({len(per_file)})")
-    t.add_column("file", overflow="fold")
-    for c in ("frames", "joints", "invalid", "corrected", "unresolved", "gaps"):
-        t.add_column(c, justify="right")
-    for r in per_file.itertuples():
-        f = r.Index
-        unres = f"[red]{r.unresolved}[/]" if r.unresolved else "0"
-        t.add_row(
-            str(f),
-            str(r.frames),
-            str(r.joints),
-            str(r.invalid),
-            str(r.corrected),
-            unres,
-            str(r.gaps),
-        )
-    if len(per_file) > 1:
-        t.add_row(
-            "[b]total[/]",
-            str(per_file.frames.sum()),
-            "",
-            str(per_file.invalid.sum()),
-            str(per_file.corrected.sum()),
-            str(per_file.unresolved.sum()),
-            str(per_file.gaps.sum()),
-        )
+    shown = [c for c in columns if c in rows.columns]
+    if "novel_corrected" in shown and not rows["novel_corrected"].any():
+        shown.remove("novel_corrected")
+    # Header rule only, columns one space apart: ten count columns and the names fit 80.
+    t = Table(title=title, box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 0))
+    names = [str(i) for i in rows.index]
+    if first == "joint":
+        t.add_column(first, no_wrap=True, min_width=max(len(n) for n in names))
+    else:
+        t.add_column(first, overflow="fold")
+    for c in shown:
+        width = max(len(str(v)) for v in [*rows[c].tolist(), *_HEADERS[c].split("\n")])
+        t.add_column(_HEADERS[c], justify="right", no_wrap=True, min_width=width)
+    for name, r in zip(names, rows[shown].itertuples(index=False), strict=True):
+        cells = [str(int(v)) for v in r]
+        if "unresolved" in shown and int(r[shown.index("unresolved")]):
+            cells[shown.index("unresolved")] = f"[red]{cells[shown.index('unresolved')]}[/]"
+        t.add_row(name, *cells)
     return t
+
+
+def _common_folder(labels: Sequence[str]) -> str:
+    """The folder every file label lies in ('' when none worth naming)."""
+    try:
+        folder = os.path.commonpath([os.path.dirname(str(f)) for f in labels])
+    except ValueError:  # absolute and relative labels mixed
+        return ""
+    return "" if folder in ("", os.sep, ".") else folder
+
+
+def _files_table(summary: pd.DataFrame) -> Any:
+    """Per file: frames and cell counts, with a total row for several files (a rich Table)."""
+    per_file = count_rows(summary, "file")
+    folder = _common_folder([str(f) for f in per_file.index])
+    joints = sorted(set(per_file["joints"]))
+    title = f"Cleaned files ({len(per_file)}, " + (
+        f"{joints[0]} joints" if len(joints) == 1 else f"{joints[0]}-{joints[-1]} joints"
+    )
+    title += f") in {folder}" if folder else ")"
+    rows = per_file.copy()
+    if folder:
+        rows.index = [os.path.relpath(str(f), folder) for f in rows.index]
+    if len(per_file) > 1:
+        rows.loc["[b]total[/]"] = rows.sum()
+    return _count_table(title, "file", rows, _FILE_COLUMNS)
 
 
 def _joints_table(summary: pd.DataFrame, top: int) -> Any:
     """The ``top`` joints with the most invalid cells over all files (a rich Table), or None
     when no cell is invalid."""
-    from rich.table import Table
-
-    per_joint = summary.groupby("joint", sort=False).agg(
-        frames=("frames", "sum"),
-        invalid=("invalid", "sum"),
-        corrected=("corrected", "sum"),
-        unresolved=("unresolved", "sum"),
-        max_correction_deg=("max_correction_deg", "max"),
-        threshold=("threshold", "first"),
+    per_joint = count_rows(summary, "joint")
+    per_joint = per_joint[per_joint.invalid > 0].sort_values(
+        "invalid", ascending=False, kind="stable"
     )
-    per_joint = per_joint[per_joint.invalid > 0].sort_values("invalid", ascending=False)
     if not len(per_joint):
         return None
-    t = Table(title=f"Joints with the most invalid frames (top {min(top, len(per_joint))})")
-    t.add_column("joint")
-    for c in ("invalid", "% of frames", "corrected", "unresolved", "max corr °", "threshold °"):
-        t.add_column(c, justify="right")
-    for r in per_joint.head(top).itertuples():
-        pct = 100.0 * r.invalid / r.frames if r.frames else math.nan
-        t.add_row(
-            str(r.Index),
-            str(int(r.invalid)),
-            f"{pct:.2f}",
-            str(int(r.corrected)),
-            str(int(r.unresolved)),
-            f"{r.max_correction_deg:.1f}",
-            f"{r.threshold:.2f}",
+    title = f"Joints with the most invalid cells (top {min(top, len(per_joint))})"
+    return _count_table(title, "joint", per_joint.head(top), _JOINT_COLUMNS)
+
+
+def _cells(n: int) -> str:
+    return f"{n} cell" if n == 1 else f"{n} cells"
+
+
+def _evidence_lines(summary: pd.DataFrame) -> list[str]:
+    """Plain lines on the novel cells (corrected or left) and the one-sided corrections."""
+    lines = []
+    if "novel" in summary.columns:
+        novel = int(summary["novel"].sum())
+        fixed = int(summary["novel_corrected"].sum()) if "novel_corrected" in summary else 0
+        if fixed:
+            lines.append(
+                f"{fixed} novel {'cell' if fixed == 1 else 'cells'} corrected (new motion "
+                "outside the model, corrected as asked: --novel correct)."
+            )
+        if novel - fixed:
+            lines.append(
+                f"{novel - fixed} novel {'cell' if novel - fixed == 1 else 'cells'} left as "
+                "they are (new motion outside the model; --novel correct corrects them)."
+            )
+    one = int(summary["one_sided"].sum()) if "one_sided" in summary.columns else 0
+    if one:
+        lines.append(
+            f"{_cells(one)} of corrected excursions rest on one-sided evidence (a jump, then a "
+            "gap or the take's edge; one_sided in frames.parquet)."
         )
-    return t
+    return lines
 
 
 def _failed_table(failed: pd.DataFrame) -> Any:

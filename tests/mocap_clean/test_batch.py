@@ -219,6 +219,23 @@ def test_resume_reruns_after_config_change_and_force(tmp_path: Path, model_dir: 
     f.write_text(good_text)
     fixed = clean_batch([inp], model_dir, out, workers=1, halvings=5, progress=False)
     assert list(fixed.manifest["status"]) == [STATUS_SKIPPED, STATUS_CLEANED, STATUS_SKIPPED]
+    # novel="correct": a new configuration, every file cleaned again, its novel cells corrected
+    assert fixed.novel == "report" and fixed.n_novel > 0 and fixed.n_novel_corrected == 0
+    novel = clean_batch(
+        [inp], model_dir, out, workers=1, halvings=5, novel="correct", progress=False
+    )
+    assert (novel.manifest["status"] == STATUS_CLEANED).all()
+    assert novel.novel == "correct" and novel.to_dict()["novel"] == "correct"
+    assert novel.n_novel == fixed.n_novel == novel.n_novel_corrected
+    assert novel.n_corrected == fixed.n_corrected + novel.n_novel
+    assert novel.n_glitches_corrected == fixed.n_glitches_corrected
+    summary = pd.read_parquet(out / "summary.parquet")
+    assert summary["novel_corrected"].sum() == novel.n_novel_corrected
+    again = clean_batch(
+        [inp], model_dir, out, workers=1, halvings=5, novel="correct", progress=False
+    )
+    assert (again.manifest["status"] == STATUS_SKIPPED).all()
+    assert again.n_novel_corrected == novel.n_novel_corrected  # the earlier rows, kept
 
 
 def test_config_hash_covers_model_options_and_readers() -> None:
@@ -233,6 +250,8 @@ def test_config_hash_covers_model_options_and_readers() -> None:
     assert base != batch_mod.config_hash(
         "m", halvings=20, joints=None, read_options={".c3d": {"kind": "angles"}}
     )
+    assert base == batch_mod.config_hash("m", halvings=20, joints=None, novel="report")
+    assert base != batch_mod.config_hash("m", halvings=20, joints=None, novel="correct")
 
 
 @pytest.mark.slow
@@ -261,6 +280,16 @@ def test_dask_engine_runs_the_same_batch(tmp_path: Path, model_dir: Path) -> Non
         pd.testing.assert_frame_equal(got, here.frames.reset_index(drop=True), check_dtype=False)
         write_motion(here.motion, tmp_path / "ref.bvh", overwrite=True)
         assert (out / p.name).read_bytes() == (tmp_path / "ref.bvh").read_bytes()
+    # novel="correct" reaches the Dask workers too
+    novel = tmp_path / "novel"
+    fixed = clean_batch(
+        good[:2], model_dir, novel, workers=2, engine="dask", novel="correct", progress=False
+    )
+    assert fixed.n_novel_corrected == fixed.n_novel > 0
+    for p in good[:2]:
+        here = clean(read_motion(p), models, file=str(p), novel="correct")
+        got = fixed.frames[fixed.frames["file"] == str(p)].reset_index(drop=True)
+        pd.testing.assert_frame_equal(got, here.frames.reset_index(drop=True), check_dtype=False)
 
 
 def _crashing_task(task):  # runs in the worker process (imported there by reference)
@@ -355,6 +384,8 @@ def test_bad_options_fail_before_any_work(tmp_path: Path, model_dir: Path) -> No
         clean_batch([inp], model_dir, out, scheduler="tcp://x:1", progress=False)
     with pytest.raises(ConfigError, match="not in the model"):
         clean_batch([inp], model_dir, out, joints=["NoSuchJoint"], progress=False)
+    with pytest.raises(ConfigError, match="novel must be one of report, correct, got 'fix'"):
+        clean_batch([inp], model_dir, out, novel="fix", progress=False)
     with pytest.raises(MocapError, match="model folder not found"):
         clean_batch([inp], tmp_path / "nomodel", out, progress=False)
     assert not out.exists()

@@ -1,6 +1,6 @@
 """clean(): the frames table, untouched valid cells, gaps, unresolved corrections, joint subsets;
 the temporal rule on local-method models (excursions that jump back, also inside the learned
-region)."""
+region; one-sided excursions); what happens to novel cells (novel="report" or "correct")."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from mocap_clean import MocapError, ModelSet, Motion, SkeletonMismatchError, clean
-from mocap_clean.cleanup import FRAMES_DTYPES, node_coverage
+from mocap_clean.cleanup import FRAMES_DTYPES, NOVEL_MODES, node_coverage
 from mocap_clean.models import set_threshold
 from mocap_clean.reports import FRAMES_COLUMNS, summarize
 from rigidmap import quaternion as Q
@@ -59,7 +59,7 @@ def test_table_columns_dtypes_and_order(models):
     assert table.frame.tolist()[:6] == [0, 0, 0, 1, 1, 1]
     assert table.joint.tolist()[:3] == ["Thigh", "Shin", "Foot"]
     assert (table.file == "take1.bvh").all()
-    assert not table.novel.any()
+    assert not table.novel.any() and not table.one_sided.any()
     thr = {j: models[j].threshold_deg for j in models.joint_names}
     assert np.allclose(table.threshold, table.joint.map(thr))
     labelled = clean(m, models, file="batch/take1.bvh").frames
@@ -259,14 +259,110 @@ def test_temporal_flip_and_run_corrected_smooth_novel_reported(default_models):
     steps = np.degrees(Q.angle(track[:-1], track[1:]))
     assert steps.max() < 10.0
     assert np.degrees(Q.angle(cleaned.quaternions[40, 1], m.quaternions[40, 1])) < 10.0
-    # correct_novel=True also corrects the novel cells
-    table2 = clean(bad, default_models, correct_novel=True).frames
-    foot2 = table2[(table2.joint == "Foot") & table2.frame.between(150, 269)]
-    assert foot2[foot2.novel].corrected.all()
     # temporal=False: the map alone, nothing novel, every failing cell corrected
     plain = clean(bad, default_models, temporal=False).frames
     assert not plain.novel.any()
     assert (plain.corrected | plain.valid | plain.unresolved).all()
+
+
+def _novel_take() -> tuple[Motion, Motion]:
+    """The clean take and one with a flip, a run and a smooth novel stretch of the foot."""
+    m = synth(300, 2)
+    q = m.quaternions.copy()
+    q[40, 1] = Q.multiply(q[40, 1], Q.exp_map([0.0, 0.0, np.deg2rad(150.0)]))
+    q[100:130, 2] = Q.multiply(q[100:130, 2], Q.exp_map([np.deg2rad(120.0), 0.0, 0.0]))
+    ramp = np.deg2rad(70.0) * np.sin(np.linspace(0.0, np.pi, 120))
+    q[150:270, 3] = Q.multiply(q[150:270, 3], Q.exp_map(np.outer(ramp, [0.0, 1.0, 0.0])))
+    return m, Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
+
+
+def test_novel_correct_corrects_the_novel_cells_report_leaves_them(default_models):
+    _, bad = _novel_take()
+    assert NOVEL_MODES == ("report", "correct")
+    reported = clean(bad, default_models)  # novel="report", the default
+    fixed = clean(bad, default_models, novel="correct")
+    a, b = reported.frames, fixed.frames
+    assert reported.temporal["novel_mode"] == "report" and not reported.temporal["correct_novel"]
+    assert fixed.temporal["novel_mode"] == "correct" and fixed.temporal["correct_novel"]
+    assert fixed.temporal["novel"] == reported.temporal["novel"]  # the rule's words stay
+    novel = a.novel.to_numpy()
+    assert novel.sum() > 10
+    # the same cells are novel, valid and one-sided in both modes: only what is done differs
+    for c in ("novel", "valid", "gap", "one_sided"):
+        np.testing.assert_array_equal(b[c].to_numpy(), a[c].to_numpy(), err_msg=c)
+    # report: novel cells are not corrected and stay bitwise as they were
+    assert not a[a.novel].corrected.any() and not a[a.novel].unresolved.any()
+    assert (a[a.novel].correction_deg == 0).all()
+    shape = (bad.n_frames, 3)
+    cells = novel.reshape(shape)
+    joints = np.array([1, 2, 3])
+    rows, cols = np.nonzero(cells)
+    np.testing.assert_array_equal(
+        reported.motion.quaternions[rows, joints[cols]], bad.quaternions[rows, joints[cols]]
+    )
+    assert not reported.motion.changed[rows, joints[cols]].any()
+    # correct: every novel cell is corrected (or unresolved), still marked novel
+    nb = b[b.novel]
+    assert (nb.corrected | nb.unresolved).all() and nb.corrected.sum() > 10
+    assert (nb[nb.corrected].correction_deg > 0).all() and not nb.valid.any()
+    done = rows[nb.corrected.to_numpy()], joints[cols[nb.corrected.to_numpy()]]
+    assert fixed.motion.changed[done].all()
+    jm = default_models["Foot"]
+    foot = np.flatnonzero(cells[:, 2] & b.corrected.to_numpy().reshape(shape)[:, 2])
+    assert jm.map.is_valid(jm.align(fixed.motion.quaternions[foot, 3])).all()
+    # the glitches are corrected the same way in both modes, bitwise
+    glitch = ~novel
+    np.testing.assert_array_equal(b.corrected[glitch], a.corrected[glitch])
+    other = ~cells
+    np.testing.assert_array_equal(
+        fixed.motion.quaternions[:, 1:][other], reported.motion.quaternions[:, 1:][other]
+    )
+    # summary: novel corrected counted apart, also inside corrected
+    s = summarize(b).set_index("joint")
+    assert s.loc["Foot", "novel_corrected"] == nb[nb.joint == "Foot"].corrected.sum() > 0
+    assert (summarize(a).novel_corrected == 0).all()
+    with pytest.raises(ValueError, match="novel"):
+        clean(bad, default_models, novel="fix")
+
+
+def test_correct_novel_flag_is_deprecated_for_novel(default_models):
+    _, bad = _novel_take()
+    fixed = clean(bad, default_models, novel="correct").frames
+    with pytest.warns(DeprecationWarning, match='novel="correct"'):
+        old = clean(bad, default_models, correct_novel=True).frames
+    pd.testing.assert_frame_equal(old, fixed)
+    with pytest.warns(DeprecationWarning):
+        off = clean(bad, default_models, correct_novel=False).frames
+    pd.testing.assert_frame_equal(off, clean(bad, default_models).frames)
+    with pytest.raises(ValueError, match="contradicts"), pytest.warns(DeprecationWarning):
+        clean(bad, default_models, novel="correct", correct_novel=False)
+
+
+def test_one_sided_excursions_at_the_edge_and_before_a_gap(default_models):
+    m = synth(300, 2)
+    q = m.quaternions.copy()
+    valid = m.valid.copy()
+    turn = Q.exp_map([np.deg2rad(120.0), 0.0, 0.0])
+    q[40, 1] = Q.multiply(q[40, 1], Q.exp_map([0.0, 0.0, np.deg2rad(150.0)]))  # two-sided
+    q[288:, 2] = Q.multiply(q[288:, 2], turn)  # a glitch that runs into the last frame
+    q[150:160, 3] = Q.multiply(q[150:160, 3], turn)  # a glitch that runs into a gap
+    q[160:170, 3] = np.nan
+    valid[160:170, 3] = False
+    bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=valid, path=m.path)
+    plain = clean(bad, default_models, temporal=False).frames
+    assert not plain.one_sided.any()  # no temporal rule, no excursions
+    table = clean(bad, default_models).frames
+    one = table[table.one_sided]
+    assert set(zip(one.frame, one.joint, strict=True)) == {(f, "Shin") for f in range(288, 300)} | {
+        (f, "Foot") for f in range(150, 160)
+    }
+    assert (one.corrected | one.unresolved).all() and not (one.valid | one.novel | one.gap).any()
+    cell = table.set_index(["frame", "joint"])
+    assert cell.loc[(40, "Thigh"), "corrected"] and not cell.loc[(40, "Thigh"), "one_sided"]
+    # exactly the glitch cells are corrected, one-sided or not
+    assert table.corrected.sum() == 1 + 12 + 10
+    s = summarize(table).set_index("joint")
+    assert s.one_sided.to_dict() == {"Thigh": 0, "Shin": 12, "Foot": 10}
 
 
 def test_default_model_set_save_load_cleans_the_same(default_models, tmp_path):

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pandas as pd
 import pytest
 from conftest import FIXTURES, ROOT, shared_file
@@ -261,6 +264,9 @@ def test_clean_usage_errors(tmp_path: Path, model: Path, takes: Path) -> None:
     spark = invoke("clean", takes, "--model", model, "--out", out, "--engine", "spark")
     assert spark.exit_code == 2 and "Traceback" not in spark.output
     assert "--engine" in spark.stderr and "spark" in spark.stderr and "dask" in spark.stderr
+    fix = invoke("clean", takes, "--model", model, "--out", out, "--novel", "fix")
+    assert fix.exit_code == 2 and "Traceback" not in fix.output and not out.exists()
+    assert "--novel" in fix.stderr and "'fix'" in fix.stderr and "correct" in fix.stderr
     # output exists without --overwrite
     out.mkdir()
     name = next(takes.glob("*.bvh")).name
@@ -277,6 +283,141 @@ def test_clean_usage_errors(tmp_path: Path, model: Path, takes: Path) -> None:
     line = _error_line(invoke("clean", takes, "--model", model, "--out", link, "--overwrite"))
     assert "refusing to write over the input" in line
     assert (out / name).read_text() == "mine"
+
+
+def test_novel_choices_are_the_cleanup_modes() -> None:
+    from mocap_clean.cleanup import NOVEL_MODES
+
+    assert tuple(m.value for m in cli.Novel) == NOVEL_MODES
+    assert "--novel" in invoke("clean", "--help").stdout
+
+
+def _result(glitches: int, files: int, novel: int, fixed: int) -> SimpleNamespace:
+    return SimpleNamespace(
+        n_glitches_corrected=glitches, n_glitch_files=files, n_novel=novel, n_novel_corrected=fixed
+    )
+
+
+def test_clean_closing_line_wording() -> None:
+    line = cli._outcome_line
+    assert line(_result(23, 2, 201, 0)) == (
+        "23 glitch cells corrected in 2 files; 201 cells of new motion outside the model left "
+        "as they are (see report)"
+    )
+    assert line(_result(23, 2, 201, 201)) == (
+        "23 glitch cells corrected in 2 files; 201 cells of new motion outside the model "
+        "corrected as asked (--novel correct)"
+    )
+    # nothing novel: not mentioned
+    assert line(_result(1, 1, 0, 0)) == "1 glitch cell corrected in 1 file"
+    assert line(_result(0, 0, 0, 0)) == "no glitch cells corrected"
+    assert line(_result(0, 0, 1, 0)) == (
+        "no glitch cells corrected; 1 cell of new motion outside the model left as it is "
+        "(see report)"
+    )
+    # --novel correct with some novel corrections unresolved: those are left as they are
+    assert line(_result(5, 1, 10, 8)).endswith(
+        "; 8 cells of new motion outside the model corrected as asked (--novel correct); "
+        "2 cells of new motion outside the model left as they are (see report)"
+    )
+
+
+_CLOSING = re.compile(
+    r"^(?:(?P<glitches>\d+) glitch cells? corrected in (?P<files>\d+) files?|no glitch cells "
+    r"corrected)(?:; (?P<novel>\d+) cells? of new motion outside the model "
+    r"(?P<what>left as (?:they are|it is) \(see report\)|corrected as asked \(--novel "
+    r"correct\)))?$"
+)
+
+
+def _closing(stdout: str) -> dict[str, int | str]:
+    """The numbers of the clean command's closing line (its last line)."""
+    last = stdout.rstrip("\n").splitlines()[-1]
+    match = _CLOSING.match(last)
+    assert match, last
+    out = {k: int(v) if v and v.isdigit() else v for k, v in match.groupdict().items()}
+    return {k: (0 if v is None and k != "what" else v) for k, v in out.items()}
+
+
+def _counts_equal(out: Path, report_json: dict) -> pd.DataFrame:
+    """summary.parquet and report --json count exactly what frames.parquet flags."""
+    frames = pd.read_parquet(out / "frames.parquet")
+    summary = pd.read_parquet(out / "summary.parquet")
+    flags = {
+        "frames": pd.Series(True, index=frames.index),
+        "tested": ~frames["gap"],
+        "gaps": frames["gap"],
+        "invalid": ~frames["valid"] & ~frames["gap"],
+        "corrected": frames["corrected"],
+        "unresolved": frames["unresolved"],
+        "novel": frames["novel"],
+        "novel_corrected": frames["novel"] & frames["corrected"],
+        "one_sided": frames["one_sided"],
+    }
+    keys = [frames["file"], frames["joint"]]
+    by_cell = summary.set_index(["file", "joint"])
+    for name, flag in flags.items():
+        expected = flag.groupby(keys, sort=False).sum()
+        assert by_cell[name].to_dict() == expected.to_dict(), name
+    per_file = {r["file"]: r for r in report_json["files"]}
+    per_joint = {r["joint"]: r for r in report_json["joints"]}
+    assert set(per_file) == set(frames["file"]) and set(per_joint) == set(frames["joint"])
+    for name, flag in flags.items():
+        if name == "frames":
+            continue
+        assert {f: r[name] for f, r in per_file.items()} == flag.groupby(
+            frames["file"]
+        ).sum().to_dict(), name
+        assert {j: r[name] for j, r in per_joint.items()} == flag.groupby(
+            frames["joint"]
+        ).sum().to_dict(), name
+    counts = [*flags]
+    assert [{k: r[k] for k in counts} for r in report_json["summary"]] == summary[counts].to_dict(
+        orient="records"
+    )
+    return frames
+
+
+@pytest.mark.slow
+def test_clean_novel_report_and_correct(tmp_path: Path, model: Path, takes: Path) -> None:
+    out = tmp_path / "out"
+    args = ("clean", takes, "--model", model, "--out", out, "--workers", "1")
+    reported = invoke(*args)
+    assert reported.exit_code in (0, 1), reported.output
+    frames = _counts_equal(out, json.loads(invoke("report", out, "--json").stdout))
+    glitch = frames["corrected"] & ~frames["novel"]
+    assert frames["novel"].sum() > 0 and not (frames["novel"] & frames["corrected"]).any()
+    assert _closing(reported.stdout) == {
+        "glitches": int(glitch.sum()),
+        "files": frames.loc[glitch, "file"].nunique(),
+        "novel": int(frames["novel"].sum()),
+        "what": "left as they are (see report)",
+    }
+    text = invoke("report", out).stdout
+    assert f"{int(frames['novel'].sum())} novel cells left as they are" in " ".join(text.split())
+    # --novel correct: a new configuration, so every file is cleaned again
+    fixed = invoke(*args, "--novel", "correct")
+    assert fixed.exit_code in (0, 1), fixed.output
+    assert "3 cleaned, 0 up to date" in fixed.stdout
+    data = json.loads(invoke("report", out, "--json").stdout)
+    after = _counts_equal(out, data)
+    novel_fixed = after["novel"] & after["corrected"]
+    np.testing.assert_array_equal(after["novel"], frames["novel"])
+    assert novel_fixed.sum() == (after["novel"] & ~after["unresolved"]).sum() > 0
+    assert _closing(fixed.stdout) == {
+        "glitches": int(glitch.sum()),
+        "files": frames.loc[glitch, "file"].nunique(),
+        "novel": int(novel_fixed.sum()),
+        "what": "corrected as asked (--novel correct)",
+    }
+    text = " ".join(invoke("report", out).stdout.split())
+    assert f"{int(novel_fixed.sum())} novel cells corrected" in text
+    # the same option again: up to date; the json says what was done
+    again = json.loads(invoke(*args, "--novel", "correct", "--json").stdout)
+    assert again["skipped"] == 3 and again["novel"] == "correct"
+    assert again["novel_corrected_cells"] == int(novel_fixed.sum())
+    assert again["glitch_corrected_cells"] == int(glitch.sum())
+    assert again["one_sided_cells"] == int(after["one_sided"].sum())
 
 
 def test_clean_dry_run(tmp_path: Path, model: Path, takes: Path) -> None:
@@ -369,6 +510,9 @@ def test_run_errors_and_dry_run(tmp_path: Path) -> None:
     assert "bad.toml" in line and "wokers" in line
     bad.write_text("[train\ninputs = 1\n")
     assert "bad.toml" in _error_line(invoke("run", bad))
+    bad.write_text('[clean]\ninputs = ["x"]\nout = "o"\nmodel = "m"\nnovel = "fix"\n')
+    line = _error_line(invoke("run", bad))
+    assert "bad.toml" in line and "[clean] novel" in line and "report, correct" in line
     root = _project_copy(tmp_path)
     dry = invoke("run", root / "pipelines" / "default.toml", "--dry-run")
     assert dry.exit_code == 0, dry.output

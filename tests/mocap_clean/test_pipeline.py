@@ -39,6 +39,7 @@ def test_shipped_pipelines_load(name: str) -> None:
     )
     assert pipe.clean.model == pipe.train.model
     assert pipe.train.model.resolve().parent.parent == (ROOT / "out").resolve()
+    assert pipe.clean.novel == "report"
 
 
 def test_paths_are_relative_to_the_pipeline_file(tmp_path: Path, monkeypatch) -> None:
@@ -80,6 +81,14 @@ BAD = {
     "scheduler without dask": (
         '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\nscheduler = "tcp://h:1"\n',
         r"\[clean\] scheduler",
+    ),
+    "bad novel": (
+        '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\nnovel = "fix"\n',
+        r"\[clean\] novel: expected one of report, correct, got 'fix'",
+    ),
+    "novel not a string": (
+        '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\nnovel = true\n',
+        r"\[clean\] novel: expected a string",
     ),
     "bad method": (
         '[train]\ninputs = ["a"]\nmodel = "m"\nmethod = "boundary"\n',
@@ -130,6 +139,28 @@ def test_train_method_and_its_old_name(tmp_path: Path, written: str, read: str) 
         ).train.method
         == "local"
     )
+
+
+def test_clean_novel_key_is_read_and_passed_to_the_batch(tmp_path: Path, monkeypatch) -> None:
+    import pandas as pd
+
+    from mocap_clean import pipeline as pipeline_mod
+    from mocap_clean.batch import BatchResult
+
+    text = '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\n'
+    assert load_pipeline(_write(tmp_path / "d.toml", text)).clean.novel == "report"
+    p = _write(tmp_path / "p.toml", text + 'novel = "correct"\n')
+    assert load_pipeline(p).clean.novel == "correct"
+    seen = {}
+
+    def fake_batch(inputs, model, out, **kwargs):
+        seen.update(kwargs)
+        empty = pd.DataFrame({"status": pd.Series(dtype="object")})
+        return BatchResult(out, empty, pd.DataFrame(), pd.DataFrame(), novel=kwargs["novel"])
+
+    monkeypatch.setattr(pipeline_mod, "clean_batch", fake_batch)
+    result = run_pipeline(p, progress=False)
+    assert seen["novel"] == "correct" and result.clean.novel == "correct"
 
 
 def test_missing_pipeline_file(tmp_path: Path) -> None:

@@ -13,10 +13,13 @@ import pytest
 from rich.console import Console
 
 from mocap_clean import MocapError, Motion, __version__
+from mocap_clean.cleanup import FRAMES_DTYPES
 from mocap_clean.reports import (
     FRAMES_COLUMNS,
     MANIFEST_COLUMNS,
     SUMMARY_COLUMNS,
+    SUMMARY_COUNTS,
+    count_rows,
     plot_reports,
     print_summary,
     read_reports,
@@ -27,15 +30,35 @@ from mocap_clean.reports import (
 from rigidmap import quaternion as Q
 
 
-def _frames(file: str, joint: str, n: int, *, gaps=(), invalid=(), unresolved=(), corr=None):
-    """A hand-made frames table for one (file, joint)."""
+def _frames(
+    file: str,
+    joint: str,
+    n: int,
+    *,
+    gaps=(),
+    invalid=(),
+    unresolved=(),
+    corr=None,
+    novel=(),
+    novel_left=(),
+    one_sided=(),
+):
+    """A hand-made frames table for one (file, joint): ``invalid`` cells are corrected unless
+    ``unresolved``; ``novel`` cells are invalid and corrected (novel="correct"),
+    ``novel_left`` cells invalid and left as they are (novel="report")."""
     gap = np.zeros(n, bool)
     gap[list(gaps)] = True
     bad = np.zeros(n, bool)
-    bad[list(invalid)] = True
+    bad[list(invalid) + list(novel) + list(novel_left)] = True
     unres = np.zeros(n, bool)
     unres[list(unresolved)] = True
-    corrected = bad & ~unres
+    new = np.zeros(n, bool)
+    new[list(novel) + list(novel_left)] = True
+    left = np.zeros(n, bool)
+    left[list(novel_left)] = True
+    one = np.zeros(n, bool)
+    one[list(one_sided)] = True
+    corrected = bad & ~unres & ~left
     c = np.zeros(n)
     if corr is not None:
         c[corrected] = corr
@@ -49,9 +72,10 @@ def _frames(file: str, joint: str, n: int, *, gaps=(), invalid=(), unresolved=()
             "distance": np.where(gap, np.nan, np.where(bad, 20.0, 1.0)),
             "threshold": np.full(n, 5.0),
             "valid": ~gap & ~bad,
-            "novel": np.zeros(n, bool),
+            "novel": new,
             "corrected": corrected,
             "unresolved": unres,
+            "one_sided": one,
             "correction_deg": c,
             "halvings": np.where(bad, 20, 0).astype(np.int32),
         }
@@ -90,12 +114,15 @@ def _manifest() -> pd.DataFrame:
 def test_column_lists_follow_the_design():
     assert FRAMES_COLUMNS == [
         "file", "frame", "joint", "gap", "distance", "threshold", "valid", "novel",
-        "corrected", "unresolved", "correction_deg", "halvings",
+        "corrected", "unresolved", "one_sided", "correction_deg", "halvings",
     ]  # fmt: skip
     assert SUMMARY_COLUMNS == [
-        "file", "joint", "frames", "gaps", "invalid", "corrected", "unresolved",
+        "file", "joint", "frames", "tested", "gaps", "invalid", "corrected", "unresolved",
+        "novel", "novel_corrected", "one_sided",
         "mean_correction_deg", "max_correction_deg", "node_coverage", "threshold",
     ]  # fmt: skip
+    assert [c for c in SUMMARY_COLUMNS if c in SUMMARY_COUNTS] == list(SUMMARY_COUNTS)
+    assert FRAMES_COLUMNS == list(FRAMES_DTYPES)  # the schema and clean()'s table agree
     assert MANIFEST_COLUMNS == [
         "file", "sha256", "status", "error", "output", "seconds", "config_hash", "tool_version",
     ]  # fmt: skip
@@ -117,6 +144,7 @@ def test_summarize_counts(frames):
         2,
         1,
     )
+    assert (knee.tested, knee.novel, knee.novel_corrected, knee.one_sided) == (9, 0, 0, 0)
     assert knee.mean_correction_deg == pytest.approx(20.0)
     assert knee.max_correction_deg == pytest.approx(30.0)
     assert knee.node_coverage == 0.25
@@ -132,8 +160,51 @@ def test_summarize_counts(frames):
     b = s.iloc[2]
     assert (b.frames, b.gaps, b.invalid, b.corrected) == (6, 2, 1, 1)
     assert b.max_correction_deg == 7.0
-    for c in ("frames", "gaps", "invalid", "corrected", "unresolved"):
+    for c in ("frames", *SUMMARY_COUNTS):
         assert s[c].dtype == np.int64
+
+
+def test_summarize_counts_novel_and_one_sided_cells_as_the_frames_flag_them():
+    frames = pd.concat(
+        [
+            _frames(
+                "a.bvh",
+                "Knee",
+                12,
+                gaps=[0, 1],
+                invalid=[2, 3],
+                unresolved=[3],
+                novel=[5, 6, 7],
+                one_sided=[2, 3],
+            ),
+            _frames("a.bvh", "Hip", 12, novel_left=[4, 5, 6, 7]),
+        ],
+        ignore_index=True,
+    )
+    s = summarize(frames).set_index("joint")
+    for c in SUMMARY_COUNTS:  # every count is the sum of the frames' flags
+        flag = {
+            "tested": ~frames.gap,
+            "gaps": frames.gap,
+            "invalid": ~frames.valid & ~frames.gap,
+            "novel_corrected": frames.novel & frames.corrected,
+        }.get(c, frames.get(c))
+        assert s[c].to_dict() == flag.groupby(frames.joint, sort=False).sum().to_dict(), c
+    knee, hip = s.loc["Knee"], s.loc["Hip"]
+    assert (knee.tested, knee.invalid, knee.corrected, knee.unresolved) == (10, 5, 4, 1)
+    assert (knee.novel, knee.novel_corrected, knee.one_sided) == (3, 3, 2)
+    assert (hip.invalid, hip.corrected, hip.novel, hip.novel_corrected) == (4, 0, 4, 0)
+    # invalid = corrected + unresolved + the novel cells left as they are
+    assert (s.invalid == s.corrected + s.unresolved + s.novel - s.novel_corrected).all()
+    per_file = count_rows(s.reset_index(), "file")
+    assert per_file.loc["a.bvh"].to_dict() == {
+        "frames": 12, "joints": 2, "tested": 22, "gaps": 2, "invalid": 9, "corrected": 4,
+        "unresolved": 1, "novel": 7, "novel_corrected": 3, "one_sided": 2,
+    }  # fmt: skip
+    per_joint = count_rows(s.reset_index(), "joint")
+    assert list(per_joint.index) == ["Knee", "Hip"] and "joints" not in per_joint
+    with pytest.raises(ValueError, match="by"):
+        count_rows(s.reset_index(), "frame")
 
 
 def test_summarize_takes_coverage_per_file_and_joint(frames):
@@ -231,12 +302,55 @@ def test_print_summary(tmp_path, frames):
     assert "Knee" in text  # top offender
     assert "broken.bvh:12: expected 96 values" in text
     assert "2 ok, 1 failed, 0 skipped" in text
-    # per-file row for a.bvh: frames 10, joints 2, invalid 3, corrected 2, unresolved 1, gaps 1
-    assert re.search(r"a\.bvh\s*│\s*10\s*│\s*2\s*│\s*3\s*│\s*2\s*│\s*1\s*│\s*1\s*│", text), text
+    assert "Cleaned files (2, 1-2 joints)" in text  # b.bvh has one joint
+    # per-file row for a.bvh: frames 10, tested 19, gaps 1, invalid 3, corrected 2, unresolved 1,
+    # novel 0, one-sided 0 (no novel cell corrected: no "novel corr." column)
+    assert re.search(r"\ba\.bvh +10 +19 +1 +3 +2 +1 +0 +0\n", text), text
+    assert "novel\ncorr." not in text and "corr." not in text
+    assert "novel cell" not in text and "one-sided" not in text  # nothing novel or one-sided
     # tables the caller already read print the same
     again = Console(record=True, width=200)
     print_summary(tmp_path, again, reports=read_reports(tmp_path))
     assert again.export_text() == text
+
+
+def test_print_summary_fits_80_columns_and_says_what_was_novel(tmp_path):
+    names = ["RightHandIndex1", "LeftShoulderAngles", "Knee"]
+    n = 120_000  # a long take: six-digit counts
+    frames = pd.concat(
+        [
+            _frames(
+                "/data/session_2024/very_long_take_name_of_a_capture_01.bvh",
+                j,
+                n,
+                invalid=range(10 * k, 10 * k + 5),
+                novel=range(1000, 1000 + 900 * (k + 1)),
+                one_sided=range(10 * k, 10 * k + 2),
+            )
+            for k, j in enumerate(names)
+        ]
+        + [_frames("/data/session_2024/b.bvh", "Knee", 50, novel_left=[1, 2])],
+        ignore_index=True,
+    )
+    write_table_parquet(summarize(frames), tmp_path / "summary.parquet", kind="summary")
+    console = Console(record=True, width=80)
+    print_summary(tmp_path, console)
+    text = console.export_text()
+    assert max(len(line) for line in text.splitlines()) <= 80, text
+    for name in names:  # joint names are never cut
+        assert re.search(rf"^{name} ", text, flags=re.M), text
+    assert "in /data/session_2024" in text and "b.bvh" in text
+    assert "novel\ncorr." not in text and "corr." in text  # a novel corrected column
+    assert "…" not in text
+    flat = " ".join(text.split())
+    assert "5400 novel cells corrected" in flat and "--novel correct" in flat
+    assert "2 novel cells left as they are" in flat
+    assert "6 cells of corrected excursions rest on one-sided evidence" in flat
+    # a summary written before the novel and one-sided counts still prints
+    old = summarize(frames).drop(columns=["tested", "novel", "novel_corrected", "one_sided"])
+    again = Console(record=True, width=80)
+    print_summary(tmp_path, again, reports={"summary": old})
+    assert "RightHandIndex1" in again.export_text() and "novel" not in again.export_text()
 
 
 def test_print_summary_from_frames_only(tmp_path, frames):
