@@ -30,10 +30,11 @@ from rigidmap.temporal import (
     excursion_offsets,
     excursions,
     has_strong_step,
+    swapped_frames,
 )
 
 from .models import ModelSet
-from .motion import Motion
+from .motion import Motion, mirror_pairs
 
 __all__ = ["FRAMES_DTYPES", "NOVEL_MODES", "CleanResult", "clean", "node_coverage"]
 
@@ -214,10 +215,16 @@ def clean(
     cell_frames: list[np.ndarray] = []
     cell_joints: list[np.ndarray] = []
     cell_quats: list[np.ndarray] = []
+    swaps = _labelling_swaps(motion, models, names, columns, temporal, rule)
     for k, (name, j) in enumerate(zip(names, columns, strict=True)):
         jm = models[name]
         q = motion.quaternions[:, j]
         ok = motion.valid[:, j] & np.isfinite(q).all(axis=1)
+        swapped = np.zeros(n_f, dtype=bool)
+        if k in swaps:  # the mirror joint's rotations, where the labels were exchanged
+            swapped, mirror = swaps[k]
+            q = q.copy()
+            q[swapped] = motion.quaternions[swapped, mirror]
         threshold[k] = math.degrees(float(jm.map.threshold_))
         rows = np.flatnonzero(ok)
         if rows.size == 0:
@@ -226,16 +233,21 @@ def clean(
         cells = _clean_joint(
             jm.map, x, rows, float(motion.frame_time), halvings, temporal, correct_novel, rule
         )
-        good = cells.good
-        fix = ~good & cells.resolved & ~(cells.novel & (not correct_novel))
+        sw = swapped[rows]
+        good = cells.good & ~sw
+        fix = (~cells.good & cells.resolved & ~(cells.novel & (not correct_novel))) | sw
         at = slice(None) if rows.size == n_f else rows  # a slice writes faster than a scatter
         gap[k, at] = False
         distance[k, at] = np.degrees(np.asarray(cells.distance, dtype=np.float64))
         valid[k, at] = good
         corrected[k, at] = fix
-        unresolved[k, at] = ~good & ~cells.resolved  # a correction was attempted and fails
-        novel_cells[k, at] = cells.novel
+        unresolved[k, at] = ~cells.good & ~cells.resolved & ~sw  # a correction attempted, fails
+        novel_cells[k, at] = cells.novel & ~sw
         one_sided[k, at] = cells.one_sided
+        if sw.any():  # measured from the rotation the file holds, not the swapped-in one
+            orig = jm.align(motion.quaternions[rows[sw], j])
+            cells.correction_deg = cells.correction_deg.copy()
+            cells.correction_deg[sw] = np.degrees(Q.angle(orig, cells.quaternions[sw]))
         correction[k, at] = np.where(fix, cells.correction_deg, 0.0)
         used[k, at] = np.where(good, 0, cells.halvings).astype(np.int32)
         if fix.any():
@@ -289,6 +301,39 @@ def _correct_novel(novel: str, correct_novel: bool | None) -> bool:
     if novel == "correct" and not correct_novel:
         raise ValueError('novel="correct" contradicts correct_novel=False; pass only `novel`.')
     return bool(correct_novel) or novel == "correct"
+
+
+def _labelling_swaps(
+    motion: Motion,
+    models: ModelSet,
+    names: Sequence[str],
+    columns: Sequence[int],
+    temporal: bool | None,
+    rule: TemporalRule,
+) -> dict[int, tuple[np.ndarray, int]]:
+    """Left/right labelling swaps between the modelled mirror joints (by name) that both get the
+    temporal rule: for each joint position ``k`` in ``names``, the frames (bool, shape
+    (n_frames,)) where its rotation is its mirror's, and the mirror's column."""
+    out: dict[int, tuple[np.ndarray, int]] = {}
+    for ka, kb in mirror_pairs(names):
+        if not all(
+            (getattr(models[names[k]].map, "boundary_", None) is not None)
+            if temporal is None
+            else temporal
+            for k in (ka, kb)
+        ):
+            continue
+        ja, jb = columns[ka], columns[kb]
+        qa, qb = motion.quaternions[:, ja], motion.quaternions[:, jb]
+        both = motion.valid[:, ja] & motion.valid[:, jb]
+        both &= np.isfinite(qa).all(axis=1) & np.isfinite(qb).all(axis=1)
+        rows = np.flatnonzero(both)
+        sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule)
+        if sw.any():
+            mask = np.zeros(motion.n_frames, dtype=bool)
+            mask[rows[sw]] = True
+            out[ka], out[kb] = (mask, jb), (mask, ja)
+    return out
 
 
 def _node_coverage(rm: object, node: np.ndarray | None, x: np.ndarray) -> float:

@@ -10,6 +10,7 @@ missing cells hold NaN quaternions and are never trained on, tested or filled.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from rigidmap import quaternion as Q
 
 from .errors import MocapError, SkeletonMismatchError
 
-__all__ = ["Motion"]
+__all__ = ["Motion", "mirror_pairs"]
 
 
 @dataclass(eq=False)
@@ -293,3 +294,66 @@ class Motion:
             "joint_names": list(self.joint_names),
             "rotation_orders": list(self.rotation_orders),
         }
+
+
+_LR = {"l": "r", "r": "l", "L": "R", "R": "L"}
+
+
+def _mirror_names(name: str) -> list[tuple[str, bool]]:
+    """Candidate mirror names of ``name``, each with whether ``name`` is the left one."""
+    out: list[tuple[str, bool]] = []
+    # "left"/"right" anywhere, any case (LeftUpLeg, hip_left, RIGHT_ARM), case kept.
+    found = re.findall(r"(?i)left|right", name)
+    if found:
+
+        def swap(m: re.Match[str]) -> str:
+            word = "right" if m.group(0).lower() == "left" else "left"
+            if m.group(0).isupper():
+                return word.upper()
+            return word.capitalize() if m.group(0)[0].isupper() else word
+
+        out.append((re.sub(r"(?i)left|right", swap, name), found[0].lower() == "left"))
+    # Prefixes: l_/r_ (l_thigh), L_/R_, L/R or l/r before an upper-case letter (LKneeAngles, lHip).
+    m = re.fullmatch(r"([lrLR])(_.+|[A-Z].*)", name)
+    if m:
+        out.append((_LR[m.group(1)] + m.group(2), m.group(1) in "lL"))
+    # Suffixes: _l/_r, _L/_R (hip_flexion_r, thigh_L).
+    m = re.fullmatch(r"(.+_)([lrLR])", name)
+    if m:
+        out.append((m.group(1) + _LR[m.group(2)], m.group(2) in "lL"))
+    return out
+
+
+def mirror_pairs(joint_names: Sequence[str]) -> list[tuple[int, int]]:
+    """Left/right mirror joints, found by name.
+
+    Recognised: ``Left…``/``Right…`` and ``left``/``right`` anywhere in any case (CMU
+    ``LeftUpLeg``/``RightUpLeg``, ``hip_left``), ``l_``/``r_`` and ``L_``/``R_`` prefixes (Theia
+    ``l_thigh``), an ``L``/``R`` (or ``l``/``r``) prefix before an upper-case letter (Plug-in-Gait
+    ``LKneeAngles``, CMU ``LThumb``, GAMES-105 ``lHip``), ``_l``/``_r`` and ``_L``/``_R``
+    suffixes (OpenSim ``hip_r``, ``hip_flexion_r``).
+
+    Parameters
+    ----------
+    joint_names : sequence of str, length J
+
+    Returns
+    -------
+    list of (int, int)
+        ``(left, right)`` joint indices, each joint in at most one pair, sorted by the left index.
+    """
+    names = [str(n) for n in joint_names]
+    index = {n: i for i, n in enumerate(names)}
+    pairs: list[tuple[int, int]] = []
+    used: set[int] = set()
+    for i, name in enumerate(names):
+        if i in used:
+            continue
+        for other, is_left in _mirror_names(name):
+            j = index.get(other)
+            if j is None or j == i or j in used:
+                continue
+            pairs.append((i, j) if is_left else (j, i))
+            used.update((i, j))
+            break
+    return sorted(pairs)

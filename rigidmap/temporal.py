@@ -139,10 +139,13 @@ _WORDS_BEFORE = {
 _WORDS_AFTER = {
     "corrected": "an excursion with >= excursion_failing_share of its frames failing the region "
     "test, or one that jumps back (whatever the region test says)",
-    "novel": "fails the region test outside any corrected excursion (smooth): reported, not "
-    "corrected",
+    "novel": "fails the region test outside any corrected excursion (smooth): reported, and "
+    "corrected only when the user asks (clean(novel='correct'))",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
     "across the run, then the map's correction for what still fails the test",
+    "swap": "mirror joints (by name) that jump at the same step, each landing where the other was "
+    "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
+    "frames is swapped back and corrected",
 }
 
 

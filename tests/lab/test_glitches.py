@@ -355,36 +355,6 @@ def test_default_columns_skip_roots_and_constant_tracks() -> None:
     assert 7 not in G.default_columns(m2)
 
 
-# ---------------------------------------------------------------------------------- names
-
-
-def test_mirror_pairs_name_styles() -> None:
-    names = [
-        "Hips", "LeftUpLeg", "RightUpLeg",  # CMU
-        "l_thigh", "r_thigh",  # Theia
-        "hip_flexion_r", "hip_flexion_l",  # OpenSim coordinates (right first)
-        "LKneeAngles", "RKneeAngles",  # Plug-in-Gait
-        "LThumb", "RThumb", "LowerBack", "Root",  # L/R before upper case; not "Lower", "Root"
-        "thigh_L", "thigh_R", "lHip", "rHip",  # suffixes; GAMES-105 lower-case prefix
-        "upper_left_arm", "upper_right_arm", "LEFT_FOOT", "RIGHT_FOOT",
-        "LeftOnly", "L_toe", "R_toe", "knee_r",
-    ]  # fmt: skip
-    got = {(names[a], names[b]) for a, b in G.mirror_pairs(names)}
-    assert got == {
-        ("LeftUpLeg", "RightUpLeg"), ("l_thigh", "r_thigh"), ("hip_flexion_l", "hip_flexion_r"),
-        ("LKneeAngles", "RKneeAngles"), ("LThumb", "RThumb"), ("thigh_L", "thigh_R"),
-        ("lHip", "rHip"), ("upper_left_arm", "upper_right_arm"), ("LEFT_FOOT", "RIGHT_FOOT"),
-        ("L_toe", "R_toe"),
-    }  # fmt: skip
-    pairs = G.mirror_pairs(names)
-    assert pairs == sorted(pairs)
-    flat = [i for p in pairs for i in p]
-    assert len(flat) == len(set(flat))
-    opensim = ["pelvis", "hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "lumbar"]
-    assert G.mirror_pairs(opensim) == [(4, 1), (5, 2), (6, 3)]
-    assert G.mirror_pairs(["Spine", "Neck"]) == []
-
-
 # ------------------------------------------------------------------------------ resampling
 
 

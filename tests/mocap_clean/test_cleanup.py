@@ -422,3 +422,36 @@ def test_fast_smooth_take_is_not_flagged(default_models, speed):
     assert not table.corrected.any()
     assert (table.valid | table.novel).all()  # nothing flagged invalid
     assert not cleaned.changed.any()
+
+
+def _arms(n: int, seed: int) -> Motion:
+    """A 100 Hz take of two mirror arms moving differently (and a root)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 6 * np.pi, n)
+    q = np.empty((n, 3, 4))
+    q[:, 0] = Q.identity(n)
+    for j, (span, phase, tilt) in ((1, (50.0, 0.0, 40.0)), (2, (35.0, 1.3, -40.0))):
+        v = np.deg2rad(span) * np.stack([np.sin(t + phase), 0.4 * np.cos(t), 0 * t], axis=-1)
+        v[:, 2] += np.deg2rad(tilt)
+        q[:, j] = Q.exp_map(v + np.deg2rad(0.5) * rng.normal(size=(n, 3)))
+    return Motion(["Root", "LeftArm", "RightArm"], [-1, 0, 0], Q.make_continuous(q), 1 / 100)
+
+
+def test_a_labelling_swap_is_swapped_back():
+    ms = ModelSet.train([_arms(800, 0)], n_jobs=1, method="local", **SMALL)
+    m = _arms(400, 1)
+    q = m.quaternions.copy()
+    q[150:200, 1], q[150:200, 2] = m.quaternions[150:200, 2], m.quaternions[150:200, 1]
+    bad = Motion(m.joint_names, m.parents, q, m.frame_time)
+    result = clean(bad, ms)
+    table = result.frames
+    swapped = table[table.frame.between(150, 199)]
+    assert swapped.corrected.all() and not swapped.novel.any()
+    assert (swapped.correction_deg > 10).all()
+    err = np.degrees(Q.angle(result.motion.quaternions[:, 1:], m.quaternions[:, 1:]))
+    assert err.max() < 1e-6
+    # Without the temporal rule the region test alone moves them to its boundary, not back.
+    plain = clean(bad, ms, temporal=False).motion.quaternions[150:200, 1:]
+    assert np.degrees(Q.angle(plain, m.quaternions[150:200, 1:])).min() > 1.0
+    # The same take without a swap: nothing changes.
+    assert not clean(m, ms).frames.corrected.any()
