@@ -183,6 +183,40 @@ def summarise(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
+def worst_cases(rows: list[dict[str, Any]]) -> list[str]:
+    """Per kind × rate × method over every dataset and seed: median and worst recall (with the
+    dataset of the worst), worst clean-cell flag %, worst closer %, most cells changed."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["kind"], r["rate"], r["method"]), []).append(r)
+    out = [
+        f"{'kind':<12}{'Hz':>5} {'method':<9}{'recall med':>10}{'worst':>7} {'where':<12}"
+        f"{'flag% max':>9}{'closer% min':>12}{'changed':>8}"
+    ]
+    for (kind, rate, method), rs in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        rec = np.array([r["recall"] for r in rs])
+        scored = np.isfinite(rec)
+        worst = (
+            min(rs, key=lambda r: r["recall"])
+            if scored.all()
+            else max(rs, key=lambda r: r["clean_flag"])
+        )
+        closer = np.array([r["closer"] for r in rs])
+        out.append(
+            f"{kind:<12}{rate:>5.0f} {method:<9}"
+            + (
+                f"{np.median(rec):>10.3f}{rec.min():>7.3f}"
+                if scored.all()
+                else f"{'-':>10}{'-':>7}"
+            )
+            + f" {worst['dataset'] + '/' + str(worst['seed']):<12}"
+            f"{max(r['clean_flag'] for r in rs):>9.2f}"
+            + (f"{np.nanmin(closer):>12.1f}" if np.isfinite(closer).any() else f"{'-':>12}")
+            + f"{max(r.get('changed', 0) for r in rs):>8}"
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m lab.generalisation", description=__doc__.split("\n")[0]
@@ -194,7 +228,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--data", type=Path, default=SHARED)
     ap.add_argument("--json", type=Path)
+    ap.add_argument(
+        "--by",
+        choices=("kind", "case"),
+        default="kind",
+        help="one row per kind x rate x method (worst over datasets), or per dataset too",
+    )
+    ap.add_argument(
+        "--summarise", type=Path, metavar="JSON", help="print the tables of an earlier --json run"
+    )
     args = ap.parse_args(argv)
+    if args.summarise:
+        rows = json.loads(args.summarise.read_text())
+        print("\n".join(summarise(rows) if args.by == "case" else worst_cases(rows)))
+        return 0
     kinds = tuple(args.kinds.split(","))
     cases = [(d, float(r)) for d in args.datasets.split(",") for r in args.rates.split(",")]
     rows: list[dict[str, Any]] = []
@@ -203,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         for (d, r), fut in zip(cases, futures, strict=True):
             rows += fut.result()
             print(f"# {d} at {r:g} Hz done", flush=True)
-    print("\n".join(summarise(rows)))
+    print("\n".join(summarise(rows) if args.by == "case" else worst_cases(rows)))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1))

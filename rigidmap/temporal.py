@@ -40,10 +40,11 @@ class TemporalRule:
     **Excursions** have no length limit but the user's ``max_excursion_s`` (a glitch is a glitch
     at any length), except that one that jumps back on temporal evidence alone, or a one-sided
     one, is at most ``max_share`` of the joint's present frames (the motion is the majority).
-    Two-sided: up to ``max_merge`` consecutive segments between two jumps, whose outer frames join
-    without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
+    Two-sided: up to ``max_merge`` consecutive segments between two jumps that both exceed
+    ``jump_factor`` × the run's own mean step, whose outer frames join without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
     One-sided: one segment between a jump and a gap or the take's edge, shorter than the segment
-    across the jump (the motion is the longer part). Taken without overlaps, each jump bounding at
+    across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
+    segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
     one-sided ones, shortest first within each.
 
@@ -250,6 +251,11 @@ def excursions(
     one = (length <= minority) & (
         (left_jump & ~right_jump & longer_left) | (right_jump & ~left_jump & longer_right)
     )
+    # Its one jump (the step before its first frame or after its last) stands out from it too.
+    the_jump = np.where(
+        left_jump, step[np.maximum(starts - 1, 0)], step[np.minimum(ends, step.size - 1)]
+    )
+    one &= _stand_out(the_jump, the_jump, path[ends] - path[starts], length, rule)
     n_two = sum(c.size for c in cand_i)
     ci = np.concatenate([first_i, *cand_i, seg[one]])
     ck = np.concatenate([first_k, *cand_k, seg[one]])
@@ -296,6 +302,7 @@ def _two_sided(
         bridge = np.degrees(Q.angle(xc[before], xc[after]))
         allowed = path[ends[k]] - path[starts] + tau[s_in] + tau[s_out]
         ok = inside & joined & right_jump[k] & (total <= max_frames) & (bridge <= allowed)
+        ok &= _stand_out(step[s_in], step[s_out], path[ends[k]] - path[starts], total, rule)
         # Jumps back: strong jumps, and the offsets to the neighbours at both ends agree.
         o_l = Q.multiply(Q.inverse(xc[starts]), xc[before])
         o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
@@ -311,6 +318,20 @@ def _two_sided(
         cand_k.append(k[ok])
         cand_back.append(back[ok])
     return cand_i, cand_k, cand_back
+
+
+def _stand_out(
+    jump_in: np.ndarray,
+    jump_out: np.ndarray,
+    inner_path: np.ndarray,
+    frames: np.ndarray,
+    rule: TemporalRule,
+) -> np.ndarray:
+    """Whether both jumps of a run exceed ``jump_factor`` × the run's own mean step: a
+    discontinuity stands out from the motion inside the run too, not only from its neighbours
+    (motion that speeds up past the frames around it is not a glitch)."""
+    mean_inner = inner_path / np.maximum(frames - 1, 1)
+    return np.minimum(jump_in, jump_out) > rule.jump_factor * mean_inner
 
 
 def _jumping_back(
@@ -353,6 +374,7 @@ def _jumping_back(
         & (apart <= tau[sa] + tau[sb])
         & (apart <= rule.back_share * np.minimum(step[sa], step[sb]))
         & (bridge <= path[sb] - path[sa + 1] + tau[sa] + tau[sb])
+        & _stand_out(step[sa], step[sb], path[sb] - path[sa + 1], span, rule)
     )
     sa, sb = sa[agree], sb[agree]
     i = np.searchsorted(starts, sa + 1)

@@ -125,7 +125,7 @@ def test_rule_is_frozen_and_its_record_holds_every_value_and_the_words():
     record = rule.record()
     assert {k: record[k] for k in dataclasses.asdict(rule)} == dataclasses.asdict(rule)
     words = [k for k in record if k not in dataclasses.asdict(rule)]
-    assert words == ["jump", "excursion", "jumps_back", "corrected", "novel", "correction"]
+    assert words == ["jump", "excursion", "jumps_back", "corrected", "novel", "correction", "swap"]
     assert list(record)[:4] == ["jump", "jump_min_deg", "jump_factor", "step_neighbours"]
     assert json.loads(json.dumps(record)) == record
     assert TemporalRule(strong_factor=6.0).record()["strong_factor"] == 6.0
