@@ -231,3 +231,14 @@ def test_a_labelling_swap_is_found_on_both_tracks():
     np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(500, 600))
     # A jump of one track alone is no swap.
     assert not swapped_frames(_offset(a, slice(200, 260), 90.0), b, rows).any()
+
+
+def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
+    # 1°/frame, then 30 frames at 6–16°/frame entered and left by 7–8° steps: each end step is a
+    # jump against its slow neighbours, but not against the run's own motion.
+    speeds = np.full(200, 1.0)
+    speeds[80:112] = np.concatenate([[7.8], 6 + 10 * np.sin(np.linspace(0, np.pi, 30)), [7.2]])
+    assert _found(_by_speed(speeds), 1 / 30) == []
+    # The same run under a 60° offset is one (corrected if the region test fails it).
+    y = _offset(_by_speed(speeds), slice(81, 111), 60.0)
+    assert [f[:4] for f in _found(y, 1 / 30)] == [(81, 110, True, True)]
