@@ -61,6 +61,9 @@ __all__ = [
 
 #: Euler order of the ``euler`` kind for joints without one (the BVH writer's default too).
 DEFAULT_EULER_ORDER = "ZXY"
+#: Mirror joints whose rotations are this close (median over the frames where both are present)
+#: are not swapped: exchanging equal rotations changes nothing (constant twin joints).
+SWAP_MIN_APART_DEG = 20.0
 #: A track whose present rotations all lie within this angle of its first one is constant.
 CONSTANT_TOL_DEG = 1e-6
 #: :func:`resample` / :func:`retime` treat a frame-step ratio within this relative distance of a
@@ -212,6 +215,16 @@ class Corruption:
 # ------------------------------------------------------------------------------- mirror pairs
 
 # ---------------------------------------------------------------------------------- columns
+
+
+def _apart_deg(motion: Motion, pair: tuple[int, int]) -> float:
+    """Median angle (degrees) between the two joints' rotations where both are present."""
+    a, b = pair
+    both = motion.valid[:, a] & motion.valid[:, b]
+    if not both.any():
+        return 0.0
+    qa, qb = motion.quaternions[both, a], motion.quaternions[both, b]
+    return float(np.degrees(np.median(Q.angle(qa, qb))))
 
 
 def default_columns(motion: Motion) -> list[int]:
@@ -381,7 +394,10 @@ def corrupt(
     draw = _Stream(np.random.default_rng(seed))
     cols = _columns(motion, columns)
     if kind == "swap":
-        units = [p for p in mirror_pairs(motion.joint_names) if p[0] in cols and p[1] in cols]
+        units = [
+            p for p in mirror_pairs(motion.joint_names)
+            if p[0] in cols and p[1] in cols and _apart_deg(motion, p) >= SWAP_MIN_APART_DEG
+        ]  # fmt: skip
     else:
         units = [(j,) for j in cols]
     if not units:

@@ -460,7 +460,8 @@ def test_retime_samples_the_arc_between_neighbours(m: Motion, factor: Fraction) 
     i1 = np.minimum(i0 + 1, n - 1)
     on = w == 0
     assert np.array_equal(out.valid, np.where(on[:, None], m.valid[i0], m.valid[i0] & m.valid[i1]))
-    assert np.array_equal(out.quaternions[on], m.quaternions[i0[on]], equal_nan=True)
+    # Kept frames are the same rotations (the sign may flip: the output is sign-continuous).
+    assert same_rotations(out.quaternions[on], m.quaternions[i0[on]])
     fr, jo = np.nonzero(out.valid & ~on[:, None])
     if fr.size:
         a, b, x = m.quaternions[i0[fr], jo], m.quaternions[i1[fr], jo], out.quaternions[fr, jo]
