@@ -526,18 +526,18 @@ def swapped_frames(
 ) -> np.ndarray:
     """Frames where two joints' rotations are exchanged (a left/right labelling swap).
 
-    A labelling swap shows on both tracks at once: at the same step each jumps (by the rule's jump
-    test) and lands where the other one was going (the cross steps ``angle(a_t, b_t+1)`` and
-    ``angle(b_t, a_t+1)`` are within each track's allowed step). Every such step toggles the
-    labelling; the state held by fewer frames is the swapped one (the labels are right most of
-    the time).
+    A labelling swap shows on both tracks at once: at one step each track moves by more than
+    ``jump_min_deg``, one of them by a jump (the rule's jump test), while crossing over
+    (``angle(a_t, b_t+1)``, ``angle(b_t, a_t+1)``) would be an allowed step of either joint and
+    ``jump_factor`` times shorter in all: the labels toggle there. The state held by fewer frames
+    is the swapped one (the labels are right most of the time).
 
     Parameters
     ----------
     a, b : ndarray, shape (n, 4)
         The two joints' rotations on the frames where both are present, in frame order.
     rows : ndarray of int, shape (n,)
-        Their frame indices (a difference > 1 is a gap: no swap is seen across it).
+        Their frame indices (a difference > 1 is a gap: no toggle is seen across it).
     rule : TemporalRule
 
     Returns
@@ -550,15 +550,25 @@ def swapped_frames(
     if n < 2:
         return out
     a, b = Q.make_continuous(a), Q.make_continuous(b)
-    one = np.diff(rows) == 1
-    toggle = one.copy()
-    for p, q in ((a, b), (b, a)):
+    toggle = np.diff(rows) == 1
+    steps, taus = [], []
+    for p in (a, b):
         step = np.degrees(Q.angle(p[:-1], p[1:]))
         typical = np.nan_to_num(_nanmedian_rows(_windows(step, rule.step_neighbours)))
-        tau = np.maximum(rule.jump_min_deg, rule.jump_factor * typical)
-        cross = np.degrees(Q.angle(p[:-1], q[1:]))
-        toggle &= (step > tau) & (cross <= tau)
+        steps.append(step)
+        taus.append(np.maximum(rule.jump_min_deg, rule.jump_factor * typical))
+    # Crossing over continues the other track: an allowed step of either joint's motion.
+    allowed = np.maximum(*taus)
+    over_ab = np.degrees(Q.angle(a[:-1], b[1:]))
+    over_ba = np.degrees(Q.angle(b[:-1], a[1:]))
+    toggle &= (steps[0] > rule.jump_min_deg) & (steps[1] > rule.jump_min_deg)
+    toggle &= (over_ab <= allowed) & (over_ba <= allowed)
+    # One track at least jumps against its own motion (two joints passing each other at speed,
+    # as knees do in a run, cross over too, but neither jumps).
+    toggle &= (steps[0] > taus[0]) | (steps[1] > taus[1])
+    toggle &= steps[0] + steps[1] > rule.jump_factor * (over_ab + over_ba)
     if not toggle.any():
         return out
+    # Each toggle flips the labels; the state held by fewer frames is the swapped one.
     state = np.concatenate([[0], np.cumsum(toggle)]) % 2 == 1
     return state if 2 * int(state.sum()) < n else ~state
