@@ -1,28 +1,32 @@
 """Cleanup accuracy: the local method against the paper's method and the nearest-frame baseline.
 
-Synthetic part (``--synthetic``): three reference regions with exact answers (:mod:`rigidmap.limits`):
-
-* ``cone90`` — circular swing cone, 90° range, free twist;
-* ``ellipse`` — elliptical swing cone (80° × 40°), twist bounded to ±60°;
-* ``union`` — non-convex union of two 50° free-twist cones whose centres are 80° apart.
+Synthetic part (``--synthetic``): reference regions with exact answers (:mod:`rigidmap.limits`,
+listed by :func:`regions`): swing cones of 20–150° (``cone20`` … ``cone150``, free twist;
+``cone20t`` … ``cone150t``, twist ±45°), elliptical cones (``ellipse`` 80° × 40° twist ±60°,
+``ellipse_narrow``, ``ellipse_wide``), non-convex unions of two cones (``union``: 50° cones 80°
+apart, ``union45``: 45° cones 70° apart) and a hinge (``hinge``: twist −10…140°, swing ≤ 5°).
+``--regions`` takes their names (default ``cone90,ellipse,union``; ``all``: every one), each
+optionally with a training set other than uniform: ``@centre`` (ten times denser at the
+region's centre than at its edge) or ``@walk`` (smooth random walks, 2-s takes at 120 Hz, 180°/s;
+the local method calibrates with ±0.5-s leave-out blocks), see :func:`train_sample`.
 
 For each region and training size, in the same run: train on ``n`` valid patterns, then correct a
-mixed test set (10,000 inputs, half valid, independent draw) and score against the truth:
+mixed test set (10,000 inputs, half valid, uniform, independent draw) and score against the truth:
 
 * ``acc`` — validity classification accuracy (%);
 * ``untouched`` — share of truly valid inputs returned bitwise unchanged (%);
 * ``err_inv`` / ``p95_inv`` — mean / 95th percentile angle between the output and the ideal
-  correction ``limit.project`` on the truly invalid inputs (degrees). ``project`` is the nearest
-  valid rotation for the free-twist cones (``cone90``, ``union``) but not for ``ellipse``: it
-  clamps swing (in the swing chart) and twist separately, the animation-tool convention, so a
-  method that moves an input to the nearest valid rotation differs from it there by design;
+  correction, the nearest valid rotation (:func:`ideal_correction`: ``limit.project`` for the
+  free-twist cones and their unions, where it is exact; a numeric search in the swing–twist chart
+  for bounded twist, ellipses and the hinge — ``project`` clamps swing and twist separately there,
+  which is not the nearest rotation), on the truly invalid inputs (degrees);
 * ``excess_inv`` — mean of angle(input, output) − angle(input, ideal) on the invalid inputs
   (degrees; negative: a smaller correction than the ideal's);
-* ``outside_inv`` — mean distance of the outputs to the true region, ``limit.distance`` (degrees;
-  0 when an output is inside);
+* ``outside_inv`` — mean distance of the outputs to the true region (degrees; 0 when inside);
 * ``fit_s`` and ``correct_s`` — wall times (seconds).
 
-Each figure is the median over ``--seeds`` seeds (training and test sets redrawn per seed).
+Each figure is the median over ``--seeds`` seeds (training and test sets redrawn per seed); the
+``min`` / ``max`` columns beside ``acc``, ``untouched`` and ``err_inv`` are the worst seed's.
 
 Methods: ``local`` = :class:`rigidmap.boundary.LocalBoundary` (what the tool's default,
 ``rigidmap.default_estimator()``, fits beside its map; ``--methods default`` is read as ``local``),
@@ -49,6 +53,7 @@ Usage, from the root of a source checkout::
 
     python -m lab.evaluation --synthetic            # full table (a few minutes)
     python -m lab.evaluation --synthetic --quick    # one seed, 2,000 and 6,000 only
+    python -m lab.evaluation --synthetic --regions all,cone90@centre,hinge@walk --sizes 6000,20000
     python -m lab.evaluation --speed
     python -m lab.evaluation --sweep
     python -m lab.evaluation --synthetic --local '{"surface": false}'  # hull test alone
@@ -76,65 +81,64 @@ from typing import Any
 
 import numpy as np
 
+from lab.regions import (
+    DEFAULT_REGIONS,
+    N_TEST,
+    ideal_correction,
+    limit_sample,
+    region_names,
+    regions,
+    train_sample,
+)
 from rigidmap import RigidMap, limits
 from rigidmap import quaternion as quat
 from rigidmap.baseline import NearestFrameBaseline
 from rigidmap.boundary import LocalBoundary
 from rigidmap.temporal import TemporalRule
 
-N_TEST = 10_000
 
-
-def regions() -> dict[str, limits.Limit]:
-    """The three reference regions of the synthetic part."""
-    tilt = np.radians(40.0)
-    left = np.array([np.cos(tilt / 2), np.sin(tilt / 2), 0.0, 0.0])
-    right = np.array([np.cos(tilt / 2), -np.sin(tilt / 2), 0.0, 0.0])
-    return {
-        "cone90": limits.SwingCone((0.0, 0.0, 1.0), 90.0),
-        "ellipse": limits.EllipticalCone((0.0, 0.0, 1.0), (80.0, 40.0), twist_deg=60.0),
-        "union": limits.UnionLimit(
-            [
-                limits.SwingCone((0.0, 0.0, 1.0), 50.0, centre=left),
-                limits.SwingCone((0.0, 0.0, 1.0), 50.0, centre=right),
-            ]
-        ),
-    }
-
-
-def make_methods(names: list[str], **local_kw: Any) -> dict[str, Callable[[np.ndarray], Any]]:
-    """Factories ``fit(patterns) -> fitted model`` for the requested methods.
+def make_methods(names: list[str], **local_kw: Any) -> dict[str, Callable[..., Any]]:
+    """Factories ``fit(patterns, groups=None, times=None) -> fitted model`` for the requested
+    methods.
 
     ``local_kw`` are :class:`~rigidmap.boundary.LocalBoundary` arguments of the local method;
-    ``"default"`` is the local method's former name.
+    ``"default"`` is the local method's former name. The local method gets the trajectories'
+    ``groups`` and ``times`` (block leave-out); the paper's map and the baseline ignore them.
     """
-    out: dict[str, Callable[[np.ndarray], Any]] = {}
+    out: dict[str, Callable[..., Any]] = {}
     for name in names:
         if name in ("local", "default"):
-            out["local"] = lambda p, kw=local_kw: LocalBoundary(**kw).fit(p)
+            out["local"] = lambda p, groups=None, times=None, kw=local_kw: LocalBoundary(**kw).fit(
+                p, groups=groups, times=times
+            )
         elif name == "paper":
-            out[name] = lambda p: RigidMap().fit(p)
+            out[name] = lambda p, groups=None, times=None: RigidMap().fit(p)
         elif name == "baseline":
-            out[name] = lambda p: NearestFrameBaseline(25.0).fit(p)
+            out[name] = lambda p, groups=None, times=None: NearestFrameBaseline(25.0).fit(p)
         else:
             raise SystemExit(f"unknown method {name!r}")
     return out
 
 
-def score(limit: limits.Limit, model: Any, test: limits.Sample) -> dict[str, float]:
-    """Correct ``test`` with ``model`` and score it against ``limit``."""
+def score(
+    limit: limits.Limit, model: Any, test: limits.Sample, ideal: np.ndarray | None = None
+) -> dict[str, float]:
+    """Correct ``test`` with ``model`` and score it against ``limit`` (``ideal``: the ideal
+    corrections of ``test``, :func:`ideal_correction`, when already computed)."""
     x, truth = test.quaternions, test.valid
     t0 = time.perf_counter()
     res = model.correct(x)
     t1 = time.perf_counter()
-    ideal = limit.project(x)
+    if ideal is None:
+        ideal = ideal_correction(limit, x)
     err = np.degrees(quat.angle(res.quaternions, ideal))
     same = np.all(res.quaternions == x, axis=1)
     inv = ~truth
     # Rotation the output moved beyond what the ideal moved (negative: a smaller correction than
     # the ideal's), and how far the output stays outside the true region.
-    excess = np.degrees(quat.angle(x[inv], res.quaternions[inv]) - quat.angle(x[inv], ideal[inv]))
-    outside = np.degrees(limit.distance(res.quaternions[inv]))
+    out = res.quaternions[inv]
+    excess = np.degrees(quat.angle(x[inv], out) - quat.angle(x[inv], ideal[inv]))
+    outside = np.degrees(quat.angle(out, ideal_correction(limit, out)))
     return {
         "acc": 100.0 * float(np.mean(np.asarray(res.valid) == truth)),
         "untouched": 100.0 * float(np.mean(same[truth])),
@@ -147,36 +151,50 @@ def score(limit: limits.Limit, model: Any, test: limits.Sample) -> dict[str, flo
     }
 
 
+#: Worst case over the seeds, beside the median: the smallest (acc, untouched), the largest
+#: (err_inv).
+WORST = {"acc_min": ("acc", min), "untouched_min": ("untouched", min), "err_max": ("err_inv", max)}
+
+
 def run_synthetic(
     sizes: list[int], seeds: int, methods: list[str], region_names: list[str], **kw: Any
 ) -> list[dict[str, Any]]:
+    """Train, correct and score every region × size × seed × method (see the module docstring).
+
+    ``region_names``: keys of :func:`regions`, each optionally ``@centre`` / ``@walk`` (the
+    training set, :func:`train_sample`; default uniform). Training seeds ``1000 + s``, test seeds
+    ``2000 + s`` for ``s < seeds``. One row per region × size × method: the median over the
+    seeds of every score and, as ``acc_min``, ``untouched_min``, ``err_max``, the worst seed's.
+    """
     rows: list[dict[str, Any]] = []
     factories = make_methods(methods, **kw)
+    known = regions()
     for rname in region_names:
-        limit = regions()[rname]
+        base, _, kind = rname.partition("@")
+        limit = known[base]
+        tests = [limit_sample(N_TEST, limit, "mixed", seed=2000 + s) for s in range(seeds)]
+        ideals = [ideal_correction(limit, t.quaternions) for t in tests]
         for n in sizes:
             per: dict[str, list[dict[str, float]]] = {m: [] for m in factories}
             for s in range(seeds):
-                train = limit_sample(n, limit, "valid", seed=1000 + s)
-                test = limit_sample(N_TEST, limit, "mixed", seed=2000 + s)
+                train = train_sample(n, limit, kind or "uniform", seed=1000 + s)
+                test, ideal = tests[s], ideals[s]
                 for mname, fit in factories.items():
                     t0 = time.perf_counter()
-                    model = fit(train)
+                    model = fit(train.patterns, groups=train.groups, times=train.times)
                     fit_s = time.perf_counter() - t0
-                    r = score(limit, model, test)
+                    r = score(limit, model, test, ideal)
                     r["fit_s"] = fit_s
                     per[mname].append(r)
             for mname, results in per.items():
                 med = {key: float(np.median([r[key] for r in results])) for key in results[0]}
-                row = {"region": rname, "n": n, "method": mname, "seeds": seeds, **med}
+                worst = {
+                    name: float(f(r[key] for r in results)) for name, (key, f) in WORST.items()
+                }
+                row = {"region": rname, "n": n, "method": mname, "seeds": seeds, **med, **worst}
                 rows.append(row)
                 print(_fmt(row), flush=True)
     return rows
-
-
-def limit_sample(n: int, limit: limits.Limit, kind: str, seed: int) -> Any:
-    s = limits.sample_virtual_limb(n, limit, kind, seed=seed)
-    return s.quaternions if kind == "valid" else s
 
 
 def _table(*columns: tuple[str, str, str]) -> tuple[str, Callable[[dict[str, Any]], str]]:
@@ -202,9 +220,10 @@ def _table(*columns: tuple[str, str, str]) -> tuple[str, Callable[[dict[str, Any
 
 
 HEADER, _fmt = _table(
-    ("region", "region", "8"), ("n", "n", ">6"), ("method", "method", "9"),
-    ("acc %", "acc", "7.2f"), ("untouched %", "untouched", "11.2f"),
-    ("err_inv °", "err_inv", "9.2f"), ("p95_inv °", "p95_inv", "9.2f"),
+    ("region", "region", "16"), ("n", "n", ">6"), ("method", "method", "9"),
+    ("acc %", "acc", "7.2f"), ("min", "acc_min", "6.2f"),
+    ("untouched %", "untouched", "11.2f"), ("min", "untouched_min", "6.2f"),
+    ("err_inv °", "err_inv", "9.2f"), ("max", "err_max", "6.2f"), ("p95_inv °", "p95_inv", "9.2f"),
     ("excess °", "excess_inv", "8.2f"), ("outside °", "outside_inv", "9.2f"),
     ("fit s", "fit_s", "7.2f"), ("correct s", "correct_s", "9.2f"),
 )  # fmt: skip
@@ -302,6 +321,25 @@ REAL_METHODS = ("paper", "paper+t", "local", "local+t", "baseline")
 #: Methods of the clean-take check in ``--real`` (``paper`` is what a ``method = "paper"``
 #: pipeline runs: paper-mode maps get no temporal evidence unless asked).
 CLEAN_METHODS = ("paper", "paper+t", "local+t", "baseline")
+#: Glitches in the source captures themselves (not injected), by pair and take (``test``, the
+#: second half, or ``train``): ``{joint: (first, last)}`` frames of that take. Their cells are left
+#: out of the clean-cell counts. The Theia example holds two arm runs whose jumps out, 23° and
+#: 39° in one frame (2,000 and 3,300 °/s at 85 Hz), the jumps back undo to within 2.2° and 3.7°:
+#: the neighbouring motion under one constant offset (``python -m lab.evaluation --real --pairs
+#: theia`` shows them as the only corrections of the clean halves).
+REAL_GLITCHES: dict[tuple[str, str], dict[str, tuple[int, int]]] = {
+    ("theia", "train"): {"l_larm": (110, 121)},
+    ("theia", "test"): {"l_uarm": (30, 44)},
+}
+
+
+def real_glitch_rows(pair: str, take: str, table: Any) -> np.ndarray:
+    """Rows of a frames table that lie in :data:`REAL_GLITCHES` of ``pair``'s ``take``."""
+    out = np.zeros(len(table), dtype=bool)
+    joint, frame = table["joint"].to_numpy(), table["frame"].to_numpy()
+    for name, (first, last) in REAL_GLITCHES.get((pair, take), {}).items():
+        out |= (joint == name) & (frame >= first) & (frame <= last)
+    return out
 
 
 def corrupt(
@@ -486,7 +524,7 @@ def run_real_pair(
         novel = table["novel"].to_numpy().reshape(shape)
         corrected = table["corrected"].to_numpy().reshape(shape)
         flagged = ~valid & ~novel & present
-        clean_cells = present & ~hit
+        clean_cells = present & ~hit & ~real_glitch_rows(name, "test", table).reshape(shape)
         jj = np.array([cols.index(c) for c in jo])
         was = quat.angle(cq, test.quaternions[fr, jo])
         now = quat.angle(cleaned.quaternions[fr, jo], test.quaternions[fr, jo])
@@ -545,7 +583,9 @@ def clean_takes(
             mode = method.split("+")[0]
             table = clean(motion, sets[mode], aliases=al, temporal=method.endswith("+t"),
                           coverage=False, rule=TemporalRule(**(temporal_rule or {}))).frames  # fmt: skip
-            present = ~table["gap"].to_numpy()
+            present = ~table["gap"].to_numpy() & ~real_glitch_rows(
+                name, label.split(" ")[0].split(":")[0], table
+            )
             flagged = ~table["valid"].to_numpy() & ~table["novel"].to_numpy() & present
             rows.append(
                 {
@@ -553,9 +593,12 @@ def clean_takes(
                     "take": label,
                     "method": method,
                     "flagged": 100.0 * float(flagged.sum() / max(present.sum(), 1)),
-                    "novel": 100.0 * float(table["novel"].to_numpy().sum() / max(present.sum(), 1)),
+                    "novel": 100.0
+                    * float((table["novel"].to_numpy() & present).sum() / max(present.sum(), 1)),
                     "corrected": 100.0
-                    * float(table["corrected"].to_numpy().sum() / max(present.sum(), 1)),
+                    * float(
+                        (table["corrected"].to_numpy() & present).sum() / max(present.sum(), 1)
+                    ),
                     "cells": int(present.sum()),
                 }
             )
@@ -659,7 +702,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="2000,6000,20000,60000")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--methods", default="local,paper,baseline")
-    ap.add_argument("--regions", default="cone90,ellipse,union")
+    ap.add_argument(
+        "--regions",
+        default=DEFAULT_REGIONS,
+        help="--synthetic: regions (keys of regions(), each optionally @centre or @walk), or all",
+    )
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument(
         "--local", "--default", dest="local", type=json.loads, default={}, metavar="JSON",
@@ -693,7 +740,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"# synthetic: {N_TEST} mixed test inputs (half valid), median of {seeds} seed(s)")
         print(HEADER)
         rows = run_synthetic(
-            sizes, seeds, args.methods.split(","), args.regions.split(","), **args.local
+            sizes, seeds, args.methods.split(","), region_names(args.regions), **args.local
         )
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
