@@ -61,6 +61,8 @@ __all__ = [
 
 #: Euler order of the ``euler`` kind for joints without one (the BVH writer's default too).
 DEFAULT_EULER_ORDER = "ZXY"
+#: Longest glitch, as a share of the take's frames (a glitch over most of a take is its motion).
+MAX_TAKE_SHARE = 1 / 3
 #: Mirror joints whose rotations are this close (median over the frames where both are present)
 #: are not swapped: exchanging equal rotations changes nothing (constant twin joints).
 SWAP_MIN_APART_DEG = 20.0
@@ -354,7 +356,8 @@ def corrupt(
     a length, a free start, a size — until ``share`` of the columns' present cells are hit; the
     last one is cut to what is left when that keeps it within the duration range (else it is
     kept at the shortest length if that overshoots by less than stopping would undershoot).
-    Glitches never overlap, never touch a gap or a frame next to one, and keep at least one
+    No glitch is longer than :data:`MAX_TAKE_SHARE` of the take's frames. Glitches never overlap,
+    never touch a gap or a frame next to one, and keep at least one
     clean frame on each side: no glitch starts at frame 0 or ends at the last frame unless
     ``edges`` (take edges are a case of their own); ``hold`` starting at frame 0 holds the first
     frame's pose. Cells outside the mask are returned bitwise unchanged.
@@ -406,6 +409,9 @@ def corrupt(
     rate = motion.frame_rate
     lo = max(1, round(dur[0] * rate))
     hi = max(lo, round(dur[1] * rate))
+    # A glitch is the minority of its joint's frames: over most of a take it would be the motion.
+    hi = max(1, min(hi, int(MAX_TAKE_SHARE * motion.n_frames)))
+    lo = min(lo, hi)
 
     # Per joint (rows, contiguous): gaps, frames next to a gap, and glitched frames.
     gap = ~motion.valid.T
