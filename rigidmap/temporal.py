@@ -41,7 +41,8 @@ class TemporalRule:
     at any length), except that one that jumps back on temporal evidence alone, or a one-sided
     one, is at most ``max_share`` of the joint's present frames (the motion is the majority).
     Two-sided: up to ``max_merge`` consecutive segments between two jumps that both exceed
-    ``jump_factor`` × the run's own mean step, whose outer frames join without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
+    ``jump_factor`` × the run's own mean step (for runs longer than ``step_neighbours``), whose
+    outer frames join without them (``angle(x_before, x_after) ≤`` the run's own path + the two allowed steps).
     One-sided: one segment between a jump and a gap or the take's edge, shorter than the segment
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
@@ -329,9 +330,12 @@ def _stand_out(
 ) -> np.ndarray:
     """Whether both jumps of a run exceed ``jump_factor`` × the run's own mean step: a
     discontinuity stands out from the motion inside the run too, not only from its neighbours
-    (motion that speeds up past the frames around it is not a glitch)."""
+    (motion that speeds up past the frames around it is not a glitch). Runs of at most
+    ``step_neighbours`` frames pass: their steps are in the jumps' typical-step windows."""
     mean_inner = inner_path / np.maximum(frames - 1, 1)
-    return np.minimum(jump_in, jump_out) > rule.jump_factor * mean_inner
+    # A run within the typical-step window was already judged against its own steps there.
+    short = frames <= rule.step_neighbours
+    return short | (np.minimum(jump_in, jump_out) > rule.jump_factor * mean_inner)
 
 
 def _jumping_back(
