@@ -217,6 +217,71 @@ def worst_cases(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """The two tables of docs/accuracy.md: glitch kinds (recall of each method, the local method's
+    worst clean-cell flags and closer share) and takes with nothing to find, per kind × rate."""
+    by: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault((r["kind"], r["rate"], r["method"]), []).append(r)
+    order = list(glitches.KINDS)
+    kinds = sorted({k for k, _, _ in by if k in glitches.KINDS}, key=order.index)
+    rates = sorted({r for _, r, _ in by})
+
+    def rec(k: str, rate: float, m: str) -> str:
+        rs = by.get((k, rate, m), [])
+        v = np.array([r["recall"] for r in rs])
+        if not rs:
+            return "-"
+        worst = min(rs, key=lambda r: r["recall"])
+        return (
+            f"{np.median(v):.3f} / {v.min():.3f} ({worst['dataset']})"
+            if m == "local"
+            else f"{v.min():.3f}"
+        )
+
+    out = [
+        "| kind | Hz | local recall med / worst (where) | paper worst | baseline worst "
+        "| local flag % max | local closer % min |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k in kinds:
+        for rate in rates:
+            rs = by.get((k, rate, "local"), [])
+            if not rs:
+                continue
+            closer = np.array([r["closer"] for r in rs])
+            out.append(
+                f"| {k} | {rate:g} | {rec(k, rate, 'local')} | {rec(k, rate, 'paper')} "
+                f"| {rec(k, rate, 'baseline')} | {max(r['clean_flag'] for r in rs):.2f} "
+                f"| {np.nanmin(closer) if np.isfinite(closer).any() else float('nan'):.1f} |"
+            )
+    out += [
+        "",
+        "| take | Hz | local flag % max (where) | local cells changed max | paper flag % max "
+        "| baseline flag % max |",
+        "|---|---|---|---|---|---|",
+    ]
+    for k in LEAVE_ALONE:
+        for rate in rates:
+            rs = by.get((k, rate, "local"), [])
+            if not rs:
+                continue
+            worst = max(rs, key=lambda r: r["clean_flag"])
+            other = {m: max((r["clean_flag"] for r in by.get((k, rate, m), [])), default=float("nan"))
+                     for m in ("paper", "baseline")}  # fmt: skip
+            out.append(
+                f"| {k} | {rate:g} | {worst['clean_flag']:.2f} ({worst['dataset']}) "
+                f"| {max(r.get('changed', 0) for r in rs)} | {other['paper']:.2f} | {other['baseline']:.2f} |"
+            )
+    return "\n".join(out)
+
+
+def _tables(rows: list[dict[str, Any]], by: str) -> str:
+    if by == "markdown":
+        return markdown(rows)
+    return "\n".join(summarise(rows) if by == "case" else worst_cases(rows))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m lab.generalisation", description=__doc__.split("\n")[0]
@@ -230,9 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument(
         "--by",
-        choices=("kind", "case"),
+        choices=("kind", "case", "markdown"),
         default="kind",
-        help="one row per kind x rate x method (worst over datasets), or per dataset too",
+        help="one row per kind x rate x method (worst over datasets), per dataset too, or the markdown tables of docs/accuracy.md",
     )
     ap.add_argument(
         "--summarise", type=Path, metavar="JSON", help="print the tables of an earlier --json run"
@@ -240,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.summarise:
         rows = json.loads(args.summarise.read_text())
-        print("\n".join(summarise(rows) if args.by == "case" else worst_cases(rows)))
+        print(_tables(rows, args.by))
         return 0
     kinds = tuple(args.kinds.split(","))
     cases = [(d, float(r)) for d in args.datasets.split(",") for r in args.rates.split(",")]
@@ -250,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
         for (d, r), fut in zip(cases, futures, strict=True):
             rows += fut.result()
             print(f"# {d} at {r:g} Hz done", flush=True)
-    print("\n".join(summarise(rows) if args.by == "case" else worst_cases(rows)))
+    print(_tables(rows, args.by))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=1))
