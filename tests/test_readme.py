@@ -87,7 +87,7 @@ def test_readme_names_existing_pipelines(pipeline):
 @pytest.mark.slow
 def test_lab_commands_run_from_the_checkout():
     modules = sorted(set(re.findall(r"python -m (lab\.\w+)", README)))
-    assert modules == ["lab.demo", "lab.evaluation"]
+    assert modules == ["lab.demo", "lab.evaluation", "lab.generalisation"]
     for module in modules:
         done = subprocess.run(
             [sys.executable, "-m", module, "--help"], cwd=ROOT, capture_output=True, text=True
