@@ -429,6 +429,15 @@ def _apply_temporal(
     with a jump on one side only are marked one-sided."""
     group, left, right, back = excursions(x, rows, frame_time, rule=rule, continuous=xc)
     pick = corrected_excursions(group, back, ~cells.good, rule)
+    if pick.size and not back[pick].all():
+        # An excursion picked by the region test is a glitch when removing its jumps explains
+        # it: most of its frames then pass the test. Otherwise it is motion the model has not
+        # seen, entered and left through discontinuities, and it stays novel.
+        idx, y = excursion_offsets(x, xc, group, pick, left, right)
+        passing = np.bincount(group[idx], weights=rm.is_valid(y), minlength=back.size)
+        size = np.bincount(group[idx], minlength=back.size)
+        explained = back | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
+        pick = pick[explained[pick]]
     in_exc = np.isin(group, pick)
     cells.novel = ~cells.good & ~in_exc
     cells.good = cells.good & ~in_exc

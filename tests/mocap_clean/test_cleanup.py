@@ -455,3 +455,20 @@ def test_a_labelling_swap_is_swapped_back():
     assert np.degrees(Q.angle(plain, m.quaternions[150:200, 1:])).min() > 1.0
     # The same take without a swap: nothing changes.
     assert not clean(m, ms).frames.corrected.any()
+
+
+def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
+    # The foot leaves its trained range by a slow 80° drift, entered and left through jumps
+    # about different axes: removing the jumps does not bring it back, so it is motion the
+    # model has not seen (novel), not a glitch.
+    m = synth(400, 3)
+    q = m.quaternions.copy()
+    u = np.linspace(0.0, 1.0, 150)
+    drift = Q.exp_map(np.outer(np.deg2rad(80.0) * np.sin(np.pi * u), [0.0, 1.0, 0.0]))
+    enter = Q.exp_map(np.outer(np.deg2rad(30.0) * (1 - u), [1.0, 0.0, 0.0]))
+    leave = Q.exp_map(np.outer(np.deg2rad(30.0) * u, [0.0, 0.0, 1.0]))
+    q[100:250, 3] = Q.multiply(Q.multiply(q[100:250, 3], drift), Q.multiply(enter, leave))
+    bad = Motion(m.joint_names, m.parents, q, m.frame_time, valid=m.valid.copy(), path=m.path)
+    foot = clean(bad, default_models).frames.query("joint == 'Foot' and 100 <= frame < 250")
+    assert foot.novel.sum() > 0.5 * len(foot)
+    assert not foot.corrected.any()
