@@ -58,8 +58,10 @@ class TemporalRule:
     leaves the learned region). A single segment between two strong jumps that does not move at
     all, on a joint that does, jumps back too: a pose held while the cameras lost the limb.
 
-    **Correction.** An excursion is corrected when at least ``excursion_failing_share`` of its
-    frames fail the region test, or when it jumps back, whatever the region test says. Its frames
+    **Correction.** An excursion is corrected when it jumps back, whatever the region test says,
+    or when at least ``excursion_failing_share`` of its frames fail the region test and, with its
+    jumps removed (below), at least that share pass it (what removing the jumps does not explain
+    is motion the model has not seen). Its frames
     get the local-frame offset that maps its ends onto the neighbours across its jumps
     (slerp-blended across the run; constant with one jump), so the run joins both neighbours;
     then the map corrects what still fails. A cell that fails the region test outside the
@@ -139,8 +141,9 @@ _WORDS_BEFORE = {
     ),
 }
 _WORDS_AFTER = {
-    "corrected": "an excursion with >= excursion_failing_share of its frames failing the region "
-    "test, or one that jumps back (whatever the region test says)",
+    "corrected": "an excursion that jumps back (whatever the region test says), or one with >= "
+    "excursion_failing_share of its frames failing the region test and >= that share passing "
+    "it once its jumps are removed",
     "novel": "fails the region test outside any corrected excursion (smooth): reported, and "
     "corrected only when the user asks (clean(novel='correct'))",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
