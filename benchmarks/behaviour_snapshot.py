@@ -32,7 +32,13 @@ DATA = ROOT.parent / "shared" / "data"
 
 # (case, training inputs, inputs to clean, corrupt the cleaned inputs, CLI extras)
 CASES = [
-    ("fixtures", ["fixtures/train"], ["fixtures/takes"], False, ["--nodes", "300", "--epochs", "10"]),
+    (
+        "fixtures",
+        ["fixtures/train"],
+        ["fixtures/takes"],
+        False,
+        ["--nodes", "300", "--epochs", "10"],
+    ),
     ("cmu", ["@bvh/cmu_01_01.bvh"], ["@bvh/cmu_12_01_walk.bvh", "@bvh/xia"], True, []),
     (
         "games105",
@@ -42,8 +48,20 @@ CASES = [
         ["--nodes", "500", "--epochs", "10"],
     ),
     ("theia", ["@c3d/theia_rotation_example.c3d"], ["@c3d/theia_rotation_example.c3d"], True, []),
-    ("pig", ["@c3d/pig_motion3_ff.c3d"], ["@c3d/pig_motion3_ff.c3d", "@c3d/pig_plugin_sample09.c3d"], True, []),
-    ("xsens", ["@tables/xsens_dot_pelvis_quat.csv"], ["@tables/xsens_dot_pelvis_quat.csv"], True, []),
+    (
+        "pig",
+        ["@c3d/pig_motion3_ff.c3d"],
+        ["@c3d/pig_motion3_ff.c3d", "@c3d/pig_plugin_sample09.c3d"],
+        True,
+        [],
+    ),
+    (
+        "xsens",
+        ["@tables/xsens_dot_pelvis_quat.csv"],
+        ["@tables/xsens_dot_pelvis_quat.csv"],
+        True,
+        [],
+    ),
     (
         "opensim",
         ["@tables/opensim_subject01_walk1_ik.mot"],
@@ -97,7 +115,9 @@ def corrupt_copy(src: Path, dst_dir: Path, seed: int) -> Path:
             quats.append(quat.multiply(m.quaternions[fr, j], rot))
     out = dst_dir / f"corrupt_{src.name}"
     if frames:
-        m = m.replace_rotations(np.concatenate(frames), np.concatenate(joints), np.concatenate(quats))
+        m = m.replace_rotations(
+            np.concatenate(frames), np.concatenate(joints), np.concatenate(quats)
+        )
     write_motion(m, out)
     return out
 
@@ -118,7 +138,9 @@ def model_digest(folder: Path) -> dict[str, str]:
         with np.load(f, allow_pickle=False) as z:
             for k in sorted(z.files):
                 a = z[k]
-                out[f"{f.stem}/{k}"] = sha(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+                out[f"{f.stem}/{k}"] = sha(
+                    str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()
+                )
     return out
 
 
@@ -140,14 +162,35 @@ def run_case(case: tuple, methods: dict[str, str], work: Path) -> dict[str, str]
             clean_inputs.append(corrupt_copy(f, inputs, seed=i) if corrupt and i == 0 else f)
     for label, method in methods.items():
         model = work / name / f"model_{label}"
-        rc, text = cli("train", *map(str, train_paths), "--out", str(model), "--method", method, "--jobs", "2", *extra)
+        rc, text = cli(
+            "train",
+            *map(str, train_paths),
+            "--out",
+            str(model),
+            "--method",
+            method,
+            "--jobs",
+            "2",
+            *extra,
+        )
         digest[f"{name}/{label}/train_rc"] = str(rc)
         if rc:
-            digest[f"{name}/{label}/train_error"] = text.strip().splitlines()[-1] if text.strip() else ""
+            digest[f"{name}/{label}/train_error"] = (
+                text.strip().splitlines()[-1] if text.strip() else ""
+            )
             continue
         digest.update({f"{name}/{label}/model/{k}": v for k, v in model_digest(model).items()})
         out = work / name / f"cleaned_{label}"
-        rc, text = cli("clean", *map(str, clean_inputs), "--model", str(model), "--out", str(out), "--workers", "2")
+        rc, text = cli(
+            "clean",
+            *map(str, clean_inputs),
+            "--model",
+            str(model),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+        )
         digest[f"{name}/{label}/clean_rc"] = str(rc)
         for f in sorted(out.rglob("*")):
             if f.is_file():
@@ -199,7 +242,11 @@ def compare(a: Path, b: Path) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--methods", default="default,paper", help="CLI names of the project's and the paper's method")
+    ap.add_argument(
+        "--methods",
+        default="default,paper",
+        help="CLI names of the project's and the paper's method",
+    )
     ap.add_argument("--cases", default=",".join(c[0] for c in CASES) + ",synthetic")
     ap.add_argument("--compare", nargs=2, type=Path)
     args = ap.parse_args()
