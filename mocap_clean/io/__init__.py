@@ -1,7 +1,8 @@
 """Readers and writers: every format in, a :class:`~mocap_clean.Motion` out, and back.
 
 ``read_motion`` dispatches on the file suffix; ``write_motion`` writes a Motion in the format it was
-read from (``motion.format``), atomically, refusing to replace an existing file unless asked.
+read from (``motion.format``), or as a table under a ``.csv``/``.parquet`` name, atomically,
+refusing to replace an existing file unless asked.
 """
 
 from __future__ import annotations
@@ -91,12 +92,44 @@ def read_motion(path: str | os.PathLike[str], **options: Any) -> Motion:
 def write_motion(
     motion: Motion, path: str | os.PathLike[str], *, overwrite: bool = False, **options: Any
 ) -> Path:
-    """Write ``motion`` to ``path`` in the format it was read from; returns the path written.
+    """Write ``motion`` to ``path`` in the format it was read from, or as a table when ``path``
+    ends in ``.csv``/``.parquet``; returns the path written.
 
     The write is atomic (temporary file + rename) and never replaces the motion's own input file
     (every format writer checks it).
+
+    Raises
+    ------
+    MocapError
+        For a suffix that names another format than the motion's (a BVH motion as ``.c3d``) or
+        no format at all: nothing is written.
     """
     target = Path(path)
-    if motion.format not in WRITERS:
-        raise MocapError(f"no writer for motions of format {motion.format!r}", file=target)
-    return _load(*WRITERS[motion.format])(motion, target, overwrite=overwrite, **options)
+    fmt = _format_for(motion, target)
+    return _load(*WRITERS[fmt])(motion, target, overwrite=overwrite, **options)
+
+
+#: suffix → the format its writer writes
+_SUFFIX_FORMATS = {".bvh": "bvh", ".c3d": "c3d", ".csv": "table", ".parquet": "table", ".mot": "mot"}
+
+
+def _format_for(motion: Motion, target: Path) -> str:
+    """The writer for ``motion`` at ``target``: its own format when the suffix names it, a table
+    (written fresh) for ``.csv``/``.parquet``; anything else is refused, never written under a
+    name that says another format."""
+    suffix = target.suffix.lower()
+    if suffix not in _SUFFIX_FORMATS:
+        raise MocapError(
+            f"unknown file type {target.suffix!r} to write; expected one of "
+            f"{', '.join(sorted(_SUFFIX_FORMATS))}",
+            file=target,
+        )
+    fmt = _SUFFIX_FORMATS[suffix]
+    if fmt == motion.format or fmt == "table":
+        return fmt
+    own = [s for s, f in _SUFFIX_FORMATS.items() if f == motion.format]
+    raise MocapError(
+        f"cannot write a {motion.format} motion as {suffix}: write it as "
+        f"{' or '.join([*own, '.csv', '.parquet'])}",
+        file=target,
+    )

@@ -5,13 +5,16 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import FIXTURES, shared_file
 
 from mocap_clean.errors import MocapError
+from mocap_clean.io import read_motion, write_motion
 from mocap_clean.io.bvh import read_bvh, write_bvh
 from mocap_clean.io.c3d import read_c3d, write_c3d
 from mocap_clean.io.tables import read_mot, read_table, write_mot, write_table
+from rigidmap import quaternion as Q
 
 CASES = [
     ("bvh/six_channels.bvh", read_bvh, write_bvh),
@@ -52,3 +55,24 @@ def test_mot_writer_refuses_its_input(tmp_path: Path) -> None:
         read_mot,
         write_mot,
     )
+
+
+def test_write_motion_writes_the_format_its_name_says(tmp_path: Path) -> None:
+    """A C3D motion written under a .parquet name is a table, read back with the same rotations;
+    a suffix of another format, or of none, is refused and nothing is written."""
+    c3d = read_motion(FIXTURES / "c3d" / "rotations.c3d")
+    table = read_motion(write_motion(c3d, tmp_path / "x.parquet"))
+    assert table.format == "table" and table.joint_names == c3d.joint_names
+    assert np.array_equal(table.valid, c3d.valid)
+    same = Q.angle(table.quaternions[c3d.valid], c3d.quaternions[c3d.valid])
+    assert same.max() < 1e-9
+    bvh = read_motion(FIXTURES / "bvh" / "six_channels.bvh")
+    for name, words in (
+        ("x.c3d", "cannot write a bvh motion as .c3d"),
+        ("x.txt", "unknown file type"),
+    ):
+        with pytest.raises(MocapError, match=words) as err:
+            write_motion(bvh, tmp_path / name)
+        assert name in str(err.value)
+        assert not (tmp_path / name).exists()
+    assert write_motion(bvh, tmp_path / "y.csv").is_file()
