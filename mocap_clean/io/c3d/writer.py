@@ -87,23 +87,25 @@ def write_c3d(motion: Motion, path: str | os.PathLike[str], *, overwrite: bool =
         raise MocapError(
             f"the input C3D {src} changed since it was read; read it again", file=target
         )
+    info = check_c3d_structure(src, data)
+    rotations = motion.raw["kind"] == "rotations"
+    n_file = info["frames"] * (info["rotation_ratio"] if rotations else 1)
     fidx = motion.raw.get("frame_index")
-    if fidx is not None and not np.array_equal(np.asarray(fidx), np.arange(len(fidx))):
-        raise MocapError("cannot write a frame selection as C3D; write the whole take", file=target)
+    whole = fidx is None or np.array_equal(np.asarray(fidx), np.arange(n_file))
+    if not whole or n_file != motion.n_frames:
+        # Checked before the byte copy below: a selection of frames is never written as the take.
+        raise MocapError(
+            f"the motion holds {motion.n_frames} of its input C3D's {n_file} frames: a frame "
+            "selection cannot be written as C3D; write the whole take, or write it as .csv or "
+            ".parquet",
+            file=target,
+        )
     if not motion.changed.any():
         # A byte copy keeps everything, long takes included.
         with atomic_path(target, overwrite=overwrite) as tmp:
             shutil.copyfile(src, tmp)
         return target
 
-    info = check_c3d_structure(src, data)
-    rotations = motion.raw["kind"] == "rotations"
-    n_file = info["frames"] * (info["rotation_ratio"] if rotations else 1)
-    if n_file != motion.n_frames:
-        raise MocapError(
-            f"the motion has {motion.n_frames} frames, its input C3D {n_file}; cannot write it back",
-            file=target,
-        )
     if n_file > MAX_C3D_FRAMES:
         _refuse_frames(n_file, target)
     out = bytearray(data)

@@ -76,3 +76,15 @@ def test_write_motion_writes_the_format_its_name_says(tmp_path: Path) -> None:
         assert name in str(err.value)
         assert not (tmp_path / name).exists()
     assert write_motion(bvh, tmp_path / "y.csv").is_file()
+
+
+def test_a_frame_selection_is_never_written_as_the_whole_c3d(tmp_path: Path) -> None:
+    c3d = read_motion(FIXTURES / "c3d" / "rotations.c3d")
+    half = c3d.select_frames(slice(0, c3d.n_frames // 2))
+    for part in (half, half.replace_rotations([1], [1], half.quaternions[[1], 1])):
+        with pytest.raises(MocapError, match="frame selection") as err:
+            write_motion(part, tmp_path / "half.c3d")
+        assert "half.c3d" in str(err.value)
+        assert not (tmp_path / "half.c3d").exists()
+    table = read_motion(write_motion(half, tmp_path / "half.parquet"))
+    assert table.n_frames == half.n_frames
