@@ -30,6 +30,7 @@ from rigidmap.temporal import TemporalRule
 
 from . import __version__
 from .errors import ConfigError, MocapError, ModelError, SkeletonMismatchError
+from .io import read_motion
 from .io.hashing import file_sha256
 from .motion import Motion
 from .training import (
@@ -325,7 +326,7 @@ class ModelSet:
     @classmethod
     def train(
         cls,
-        motions: Sequence[Motion],
+        motions: Sequence[Motion | str | os.PathLike[str]],
         *,
         joints: Sequence[str] | None = None,
         exclude_root: bool = True,
@@ -341,7 +342,7 @@ class ModelSet:
 
         Parameters
         ----------
-        motions : sequence of Motion
+        motions : sequence of Motion, or of paths of motion files (read with ``read_motion``)
             Training takes, all of one skeleton (same joint names and parents; joint order may differ).
         joints : sequence of str, optional
             Joints to model. Default: every joint, without the roots (parent ``-1``) when
@@ -383,11 +384,14 @@ class ModelSet:
         SkeletonMismatchError
             If a motion's skeleton differs from the first one (the message names the file and joints).
         MocapError
-            For no motions, an unknown joint, or a requested joint without valid frames.
+            For no motions, an unknown joint, or a requested joint without valid frames (and
+            for a path that cannot be read).
+        TypeError
+            For an item that is neither a Motion nor a path.
         ConfigError
             For a map parameter :class:`rigidmap.RigidMap` rejects (unknown name, bad value).
         """
-        motions = list(motions)
+        motions = [_as_motion(m) for m in motions]
         if pool not in POOLS:
             raise ConfigError(f"unknown pool {pool!r}; expected one of {', '.join(POOLS)}")
         if not motions:
@@ -674,3 +678,14 @@ class ModelSet:
         ms = cls((names, parents), models, manifest)
         ms.directory = folder
         return ms
+
+
+def _as_motion(item: object) -> Motion:
+    """A training take: a Motion as it is, a path read with :func:`read_motion`."""
+    if isinstance(item, Motion):
+        return item
+    if isinstance(item, (str, os.PathLike)):
+        return read_motion(item)
+    raise TypeError(
+        f"ModelSet.train takes Motions or paths of motion files, got {type(item).__name__}"
+    )

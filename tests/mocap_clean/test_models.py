@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import FIXTURES
 
 from mocap_clean import (
     ConfigError,
@@ -17,6 +18,7 @@ from mocap_clean import (
     Motion,
     SkeletonMismatchError,
     clean,
+    read_motion,
 )
 from mocap_clean.models import (
     CONSTANT_THRESHOLD_FLOOR_DEG,
@@ -419,3 +421,15 @@ def test_bad_pool():
         ModelSet.train([synth(n=50)], n_jobs=2, pool="fork", **SMALL)
     with pytest.raises(ConfigError, match="pool"):
         ModelSet.train([synth(n=50)], n_jobs=1, pool="fork", **SMALL)
+
+
+def test_train_takes_paths_of_motion_files_too():
+    path = FIXTURES / "bvh" / "six_channels.bvh"
+    small = {"n_nodes": 100, "max_epochs": 2, "n_jobs": 1, "method": "paper"}
+    by_path = ModelSet.train([path, str(path)], **small)
+    by_motion = ModelSet.train([read_motion(path)] * 2, **small)
+    assert by_path.joint_names == by_motion.joint_names
+    for name in by_path.joint_names:
+        np.testing.assert_array_equal(by_path[name].map.weights_, by_motion[name].map.weights_)
+    with pytest.raises(TypeError, match="Motions or paths of motion files, got int"):
+        ModelSet.train([3], **small)
