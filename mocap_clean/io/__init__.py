@@ -110,7 +110,13 @@ def write_motion(
 
 
 #: suffix → the format its writer writes
-_SUFFIX_FORMATS = {".bvh": "bvh", ".c3d": "c3d", ".csv": "table", ".parquet": "table", ".mot": "mot"}
+_SUFFIX_FORMATS = {
+    ".bvh": "bvh",
+    ".c3d": "c3d",
+    ".csv": "table",
+    ".parquet": "table",
+    ".mot": "mot",
+}
 
 
 def _format_for(motion: Motion, target: Path) -> str:
