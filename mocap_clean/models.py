@@ -31,6 +31,7 @@ from rigidmap.temporal import TemporalRule
 from . import __version__
 from .errors import ConfigError, MocapError, ModelError, SkeletonMismatchError
 from .io import read_motion
+from .io.atomic import folder_mode
 from .io.hashing import file_sha256
 from .motion import Motion
 from .training import (
@@ -593,6 +594,7 @@ class ModelSet:
         if not target.parent.is_dir():
             raise ModelError(f"output folder {target.parent} does not exist", file=target)
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+        os.chmod(tmp, folder_mode())  # a model folder for the user's group as any folder they make
         try:
             for jm in self.models.values():
                 jm.map.save(tmp / jm.file)

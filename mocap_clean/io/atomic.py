@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import MocapError
 
-__all__ = ["atomic_path", "check_not_input"]
+__all__ = ["atomic_path", "check_not_input", "folder_mode"]
 
 
 def check_not_input(
@@ -31,10 +31,19 @@ def check_not_input(
             raise MocapError(f"refusing to write over the input file {p}", file=output)
 
 
-def _default_mode() -> int:
+def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
-    return 0o666 & ~mask
+    return mask
+
+
+def _default_mode() -> int:
+    return 0o666 & ~_umask()
+
+
+def folder_mode() -> int:
+    """The mode ``mkdir`` gives a new folder under the user's umask (``mkdtemp`` gives 0700)."""
+    return 0o777 & ~_umask()
 
 
 @contextlib.contextmanager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
 
 import numpy as np
@@ -433,3 +434,16 @@ def test_train_takes_paths_of_motion_files_too():
         np.testing.assert_array_equal(by_path[name].map.weights_, by_motion[name].map.weights_)
     with pytest.raises(TypeError, match="Motions or paths of motion files, got int"):
         ModelSet.train([3], **small)
+
+
+def test_model_folder_mode_follows_the_umask(trained, tmp_path):
+    _, models = trained
+    old = os.umask(0o022)
+    try:
+        models.save(tmp_path / "m")
+        assert (tmp_path / "m").stat().st_mode & 0o777 == 0o755
+        os.umask(0o077)
+        models.save(tmp_path / "n")
+        assert (tmp_path / "n").stat().st_mode & 0o777 == 0o700
+    finally:
+        os.umask(old)
