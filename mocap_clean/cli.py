@@ -27,7 +27,7 @@ import typer
 from . import __version__
 from .engines import Engine
 from .errors import ConfigError, MocapError
-from .io import READERS, read_motion
+from .io import READERS, normalise_read_options, read_motion
 
 # The commands import the modules they run (batch, pipeline, reports) and rich inside their
 # bodies: those pull in pandas, pyarrow and the estimators' kernels, which `--help` never needs.
@@ -167,6 +167,7 @@ def _read_options(items: Sequence[str] | None, *, typed: bool = True) -> dict[st
                     f"(expected one of {', '.join(sorted(READERS))})"
                 )
         out.setdefault(kind, {})[name] = _parse_value(value)
+    normalise_read_options({k: v for k, v in out.items() if k})  # refuses names no reader takes
     return out
 
 

@@ -8,6 +8,7 @@ refusing to replace an existing file unless asked.
 from __future__ import annotations
 
 import importlib
+import inspect
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -63,6 +64,7 @@ def normalise_read_options(
             )
         if not isinstance(value, Mapping):
             raise ConfigError(f"reader options for {key!r} must be a table of keyword values")
+        _check_options(suffix, value)
         result[suffix] = dict(value)
     return result
 
@@ -86,7 +88,28 @@ def read_motion(path: str | os.PathLike[str], **options: Any) -> Motion:
         raise ParseError(
             f"unknown file type {p.suffix!r}; expected one of {', '.join(sorted(READERS))}", file=p
         )
+    _check_options(suffix, options, file=p)
     return _load(*READERS[suffix])(p, **options)
+
+
+def _check_options(
+    suffix: str, options: Mapping[str, Any], file: str | os.PathLike[str] | None = None
+) -> None:
+    """Refuse reader options the reader of ``suffix`` does not take, naming the ones it does."""
+    reader = _load(*READERS[suffix])
+    known = [
+        name
+        for name, p in inspect.signature(reader).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    ]
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        takes = ", ".join(known) if known else "no options"
+        raise ConfigError(
+            f"unknown reader option {', '.join(map(repr, unknown))} for {suffix} files "
+            f"(they take {takes})",
+            file=file,
+        )
 
 
 def write_motion(

@@ -138,6 +138,13 @@ def test_inspect_errors(tmp_path: Path) -> None:
     assert "unknown file type" in _error_line(invoke("inspect", other))
     bad_opt = invoke("inspect", bad, "--read-option", "novalue")
     assert "--read-option" in _error_line(bad_opt)
+    take = _fixture_files("takes")[0]
+    for option, words in (("bvh.foo=1", "'foo' for .bvh files (they take no options)"),
+                          ("c3d.knd=angles", "'knd' for .c3d files (they take kind, tree, orders)")):  # fmt: skip
+        result = invoke("inspect", take, "--read-option", option)
+        assert result.exit_code == 2, result.output
+        assert words in _error_line(result)
+        assert "Traceback" not in result.output
 
 
 # ---------------------------------------------------------------------------------- train
