@@ -303,6 +303,12 @@ def _correct_novel(novel: str, correct_novel: bool | None) -> bool:
     return bool(correct_novel) or novel == "correct"
 
 
+def _uses_temporal(rm: object, temporal: bool | None) -> bool:
+    """Whether a joint's map gets the temporal rule: as asked, else when it has a local boundary
+    (only local-method maps carry one; paper-method maps and the baseline have none)."""
+    return getattr(rm, "boundary_", None) is not None if temporal is None else bool(temporal)
+
+
 def _labelling_swaps(
     motion: Motion,
     models: ModelSet,
@@ -316,12 +322,7 @@ def _labelling_swaps(
     (n_frames,)) where its rotation is its mirror's, and the mirror's column."""
     out: dict[int, tuple[np.ndarray, int]] = {}
     for ka, kb in mirror_pairs(names):
-        if not all(
-            (getattr(models[names[k]].map, "boundary_", None) is not None)
-            if temporal is None
-            else temporal
-            for k in (ka, kb)
-        ):
+        if not all(_uses_temporal(models[names[k]].map, temporal) for k in (ka, kb)):
             continue
         ja, jb = columns[ka], columns[kb]
         qa, qb = motion.quaternions[:, ja], motion.quaternions[:, jb]
@@ -379,9 +380,8 @@ def _clean_joint(
 ) -> _JointCells:
     """Test and correct one joint's present frames ``x`` (aligned, in frame order; frame indices
     ``rows``): the map alone, or with the temporal rule."""
-    # Only maps with a local boundary carry one; other estimators (paper, baseline) have none.
     boundary = getattr(rm, "boundary_", None)
-    use_t = boundary is not None if temporal is None else temporal
+    use_t = _uses_temporal(rm, temporal)
     if use_t and boundary is not None and not correct_novel:
         # Only excursions get corrected: test every frame, correct none yet (novel cells,
         # most of the failing ones on real data, are never corrected, so never paid for).
@@ -429,22 +429,25 @@ def _apply_temporal(
     with a jump on one side only are marked one-sided."""
     group, left, right, back = excursions(x, rows, frame_time, rule=rule, continuous=xc)
     pick = corrected_excursions(group, back, ~cells.good, rule)
+    if pick.size:
+        # Each excursion's offsets come from its own ends, so dropping some keeps the others'.
+        idx, y = excursion_offsets(x, xc, group, pick, left, right)
     if pick.size and not back[pick].all():
         # An excursion picked by the region test is a glitch when removing its jumps explains
         # it: most of its frames then pass the test. Otherwise it is motion the model has not
         # seen, entered and left through discontinuities, and it stays novel.
-        idx, y = excursion_offsets(x, xc, group, pick, left, right)
         passing = np.bincount(group[idx], weights=rm.is_valid(y), minlength=back.size)
         size = np.bincount(group[idx], minlength=back.size)
         explained = back | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
         pick = pick[explained[pick]]
+        keep = explained[group[idx]]
+        idx, y = idx[keep], y[keep]
     in_exc = np.isin(group, pick)
     cells.novel = ~cells.good & ~in_exc
     cells.good = cells.good & ~in_exc
     if not pick.size:
         return
     cells.one_sided = np.isin(group, pick[left[pick] != right[pick]])
-    idx, y = excursion_offsets(x, xc, group, pick, left, right)
     res = rm.correct(y, halvings=halvings)
     fixed = np.asarray(res.quaternions, dtype=np.float64)
     cells.quaternions = cells.quaternions.copy()
