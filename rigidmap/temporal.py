@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -239,15 +240,10 @@ def excursions(
         max_frames = min(max_frames, rule.max_excursion_s / float(frame_time))
     minority = min(max_frames, rule.max_share * n)
     seg = np.arange(starts.size)
-    cand_i, cand_k, cand_back = _two_sided(
-        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong, max_frames,
-        minority, rule,
-    )  # fmt: skip
+    track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
+    cand_i, cand_k, cand_back = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k = _jumping_back(
-        xc, rows, starts, ends, left_jump, right_jump, path, step, tau, strong & jump, minority,
-        rule,
-    )  # fmt: skip
+    first_i, first_k = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -270,23 +266,26 @@ def excursions(
     return _take(ci, ck, cb, rank, rows, starts, ends, left_jump, right_jump)
 
 
+class _Track(NamedTuple):
+    """One joint's track split at its jumps and gaps, as the candidate rules read it."""
+
+    xc: np.ndarray  # (n, 4) sign-continuous rotations
+    rows: np.ndarray  # (n,) frame indices
+    starts: np.ndarray  # (n_seg,) first position of each segment
+    ends: np.ndarray  # (n_seg,) last position of each segment
+    left_jump: np.ndarray  # (n_seg,) the segment starts at a jump (else a gap or the edge)
+    right_jump: np.ndarray  # (n_seg,) it ends at a jump
+    path: np.ndarray  # (n,) cumulative step (degrees) up to each position
+    step: np.ndarray  # (n - 1,) step angles (degrees)
+    tau: np.ndarray  # (n - 1,) the allowed step (degrees) at each step
+
+
 def _two_sided(
-    xc: np.ndarray,
-    rows: np.ndarray,
-    starts: np.ndarray,
-    ends: np.ndarray,
-    left_jump: np.ndarray,
-    right_jump: np.ndarray,
-    path: np.ndarray,
-    step: np.ndarray,
-    tau: np.ndarray,
-    strong: np.ndarray,
-    max_frames: float,
-    minority: float,
-    rule: TemporalRule,
+    track: _Track, strong: np.ndarray, max_frames: float, minority: float, rule: TemporalRule
 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
     """The two-sided candidates, by number of merged segments: first and last segment of each
     and whether it jumps back (lists of arrays, one entry per merge count)."""
+    xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     n, m, n_seg = xc.shape[0], step.size, starts.size
     # Two-sided: segments i..k (k - i < max_merge, joined by jumps) jumping out at i and back at k,
     # the frames on either side joining without them: angle(x_before, x_after) is at most the
@@ -342,21 +341,11 @@ def _stand_out(
 
 
 def _jumping_back(
-    xc: np.ndarray,
-    rows: np.ndarray,
-    starts: np.ndarray,
-    ends: np.ndarray,
-    left_jump: np.ndarray,
-    right_jump: np.ndarray,
-    path: np.ndarray,
-    step: np.ndarray,
-    tau: np.ndarray,
-    strong_jump: np.ndarray,
-    max_frames: float,
-    rule: TemporalRule,
+    track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
 ) -> tuple[np.ndarray, np.ndarray]:
     """Runs between two consecutive strong jumps that jump back (offsets agree) or hold a pose:
     first and last segment of each."""
+    xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
     if s.size < 2:
