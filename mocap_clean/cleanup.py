@@ -427,18 +427,21 @@ def _apply_temporal(
     ``xc = make_continuous(x)``): the corrected excursions get their offsets and the map's
     correction, the failing frames outside them become novel; the frames of a corrected excursion
     with a jump on one side only are marked one-sided."""
-    group, left, right, back = excursions(x, rows, frame_time, rule=rule, continuous=xc)
+    group, left, right, back, undone = excursions(x, rows, frame_time, rule=rule, continuous=xc)
     pick = corrected_excursions(group, back, ~cells.good, rule)
     if pick.size:
         # Each excursion's offsets come from its own ends, so dropping some keeps the others'.
         idx, y = excursion_offsets(x, xc, group, pick, left, right)
     if pick.size and not back[pick].all():
-        # An excursion picked by the region test is a glitch when removing its jumps explains
-        # it: most of its frames then pass the test. Otherwise it is motion the model has not
-        # seen, entered and left through discontinuities, and it stays novel.
+        # An excursion picked by the region test is a glitch when its jump back undoes its jump
+        # out (the motion under one offset), or when removing its jumps explains it: most of its
+        # frames then pass the test. Otherwise it is motion the model has not seen, entered and
+        # left through discontinuities (a seam between takes), and it stays novel.
         passing = np.bincount(group[idx], weights=rm.is_valid(y), minlength=back.size)
         size = np.bincount(group[idx], minlength=back.size)
-        explained = back | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
+        explained = (
+            back | undone | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
+        )
         pick = pick[explained[pick]]
         keep = explained[group[idx]]
         idx, y = idx[keep], y[keep]

@@ -20,6 +20,7 @@ import numpy as np
 from . import quaternion as Q
 
 __all__ = [
+    "Excursions",
     "TemporalRule",
     "corrected_excursions",
     "excursion_offsets",
@@ -184,7 +185,7 @@ def excursions(
     *,
     rule: TemporalRule = TemporalRule(),
     continuous: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> Excursions:
     """Split one joint's track at its discontinuities and find the excursions (:class:`TemporalRule`).
 
     Parameters
@@ -202,20 +203,14 @@ def excursions(
 
     Returns
     -------
-    group : ndarray of int, shape (n,)
-        Excursion id of each frame, −1 outside excursions. An excursion is one segment or a few
-        consecutive ones (real motion inside a glitch may itself hold a spurious jump).
-    left, right : ndarray of bool, shape (n_excursions,)
-        Whether the excursion starts / ends at a jump (else at a gap or the take's edge).
-    back : ndarray of bool, shape (n_excursions,)
-        Whether it **jumps back**: two-sided, both jumps strong, and the jump back undoes the jump
-        out — a glitch on temporal evidence alone.
+    Excursions
+        ``(group, left, right, back, undone)``.
     """
     n = x.shape[0]
     group = np.full(n, -1, dtype=np.int64)
     none = np.zeros(0, dtype=bool)
     if n < 2:
-        return group, none, none, none
+        return Excursions(group, none, none, none, none)
     xc = Q.make_continuous(x) if continuous is None else continuous
     step = np.degrees(Q.angle(xc[:-1], xc[1:]))
     frames = np.diff(rows)
@@ -241,7 +236,7 @@ def excursions(
     minority = min(max_frames, rule.max_share * n)
     seg = np.arange(starts.size)
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
-    cand_i, cand_k, cand_back = _two_sided(track, strong, max_frames, minority, rule)
+    cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
     first_i, first_k = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
@@ -262,8 +257,34 @@ def excursions(
     cb = np.concatenate(
         [np.ones(first_i.size, dtype=bool), *cand_back, np.zeros(int(one.sum()), dtype=bool)]
     )
-    rank = np.repeat([0, 1, 2], [first_i.size, n_two, int(one.sum())])
-    return _take(ci, ck, cb, rank, rows, starts, ends, left_jump, right_jump)
+    cu = np.concatenate(
+        [np.ones(first_i.size, dtype=bool), *cand_undone, np.zeros(int(one.sum()), dtype=bool)]
+    )
+    # Evidence ranks: jumping back, then two-sided runs whose jump back undoes the jump out, then
+    # the other two-sided ones, then one-sided (a stretch between two glitches is not taken
+    # before the glitches themselves).
+    rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
+    rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
+    return _take(ci, ck, cb, cu, rank, rows, starts, ends, left_jump, right_jump)
+
+
+class Excursions(NamedTuple):
+    """The excursions of one joint's track (:func:`excursions`)."""
+
+    #: (n,) excursion id of each frame, −1 outside excursions. An excursion is one segment or a
+    #: few consecutive ones (real motion inside a glitch may itself hold a spurious jump).
+    group: np.ndarray
+    #: (n_excursions,) whether it starts at a jump (else at a gap or the take's edge).
+    left: np.ndarray
+    #: (n_excursions,) whether it ends at a jump.
+    right: np.ndarray
+    #: (n_excursions,) whether it **jumps back**: two-sided, both jumps strong, and the jump back
+    #: undoes the jump out — a glitch on temporal evidence alone.
+    back: np.ndarray
+    #: (n_excursions,) whether the jump back undoes the jump out (the run is the motion under one
+    #: offset), strong or not: with the region test failing, a glitch even where the motion
+    #: beneath it is itself outside the learned region.
+    undone: np.ndarray
 
 
 class _Track(NamedTuple):
@@ -282,16 +303,17 @@ class _Track(NamedTuple):
 
 def _two_sided(
     track: _Track, strong: np.ndarray, max_frames: float, minority: float, rule: TemporalRule
-) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-    """The two-sided candidates, by number of merged segments: first and last segment of each
-    and whether it jumps back (lists of arrays, one entry per merge count)."""
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """The two-sided candidates, by number of merged segments: first and last segment of each,
+    whether it jumps back and whether its jump back undoes its jump out (lists of arrays, one
+    entry per merge count)."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     n, m, n_seg = xc.shape[0], step.size, starts.size
     # Two-sided: segments i..k (k - i < max_merge, joined by jumps) jumping out at i and back at k,
     # the frames on either side joining without them: angle(x_before, x_after) is at most the
     # run's own path plus the two allowed steps (a clean stretch between two glitches fails this).
     seg = np.arange(n_seg)
-    cand_i, cand_k, cand_back = [], [], []
+    cand_i, cand_k, cand_back, cand_undone = [], [], [], []
     joined = left_jump.copy()  # segments i..k all joined by jumps so far
     for d in range(rule.max_merge):
         k = seg + d
@@ -310,17 +332,15 @@ def _two_sided(
         o_l = Q.multiply(Q.inverse(xc[starts]), xc[before])
         o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
         apart = np.degrees(Q.angle(o_l, o_r))
-        back = (
-            (total <= minority)
-            & strong[s_in]
-            & strong[s_out]
-            & (apart <= tau[s_in] + tau[s_out])
-            & (apart <= rule.back_share * np.minimum(step[s_in], step[s_out]))
+        undone = (apart <= tau[s_in] + tau[s_out]) & (
+            apart <= rule.back_share * np.minimum(step[s_in], step[s_out])
         )
+        back = undone & (total <= minority) & strong[s_in] & strong[s_out]
         cand_i.append(seg[ok])
         cand_k.append(k[ok])
         cand_back.append(back[ok])
-    return cand_i, cand_k, cand_back
+        cand_undone.append(undone[ok])
+    return cand_i, cand_k, cand_back, cand_undone
 
 
 def _stand_out(
@@ -401,15 +421,16 @@ def _take(
     ci: np.ndarray,
     ck: np.ndarray,
     cb: np.ndarray,
+    cu: np.ndarray,
     rank: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
     left_jump: np.ndarray,
     right_jump: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided,
-    2 one-sided): the :func:`excursions` result."""
+) -> Excursions:
+    """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided
+    undone, 2 other two-sided, 3 one-sided): the :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
@@ -417,8 +438,10 @@ def _take(
     # frame between two flips, or a stretch between two glitches, is not one itself).
     order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], rank))
     taken = np.zeros(n_seg, dtype=bool)
-    lefts, rights, backs = [], [], []
-    for i, k, b in zip(ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), strict=True):
+    lefts, rights, backs, undones = [], [], [], []
+    for i, k, b, u in zip(
+        ci[order].tolist(), ck[order].tolist(), cb[order].tolist(), cu[order].tolist(), strict=True
+    ):
         if taken[i : k + 1].any():  # a few candidates per take: no per-frame loop
             continue
         if (left_jump[i] and taken[i - 1]) or (right_jump[k] and taken[min(k + 1, n_seg - 1)]):
@@ -428,7 +451,8 @@ def _take(
         lefts.append(bool(left_jump[i]))
         rights.append(bool(right_jump[k]))
         backs.append(bool(b))
-    return group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs))
+        undones.append(bool(u))
+    return Excursions(group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs, undones)))
 
 
 def has_strong_step(continuous: np.ndarray, rule: TemporalRule = TemporalRule()) -> bool:

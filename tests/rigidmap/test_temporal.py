@@ -39,7 +39,7 @@ def _offset(x: np.ndarray, frames, deg: float, axis=(1.0, 0.0, 0.0)) -> np.ndarr
 
 def _found(x: np.ndarray, frame_time: float = 1 / 60) -> list[tuple[int, int, bool, bool, bool]]:
     """(first, last, left jump, right jump, jumps back) of each excursion of a gap-free track."""
-    group, left, right, back = excursions(x, np.arange(x.shape[0]), frame_time)
+    group, left, right, back, _ = excursions(x, np.arange(x.shape[0]), frame_time)
     out = []
     for e in range(left.size):
         at = np.flatnonzero(group == e)
@@ -142,7 +142,9 @@ def test_rule_rejects_bad_values(field, value):
 
 def test_a_larger_strong_floor_turns_jumping_back_off():
     x = _offset(_spin(120, 1.0), slice(50, 54), 25.0)
-    _, left, _, back = excursions(x, np.arange(120), 1 / 60, rule=TemporalRule(strong_min_deg=30.0))
+    _, left, _, back, _ = excursions(
+        x, np.arange(120), 1 / 60, rule=TemporalRule(strong_min_deg=30.0)
+    )
     assert left.tolist() == [True] and not back.any()
     assert not has_strong_step(Q.make_continuous(x), TemporalRule(strong_min_deg=30.0))
     assert has_strong_step(Q.make_continuous(x), TemporalRule())
@@ -154,7 +156,7 @@ def test_corrected_excursions_and_their_offsets():
     clean = _spin(120, 1.0)
     x = _offset(clean, slice(50, 54), 25.0)
     xc = Q.make_continuous(x)
-    group, left, right, back = excursions(x, np.arange(120), 1 / 60, continuous=xc)
+    group, left, right, back, _ = excursions(x, np.arange(120), 1 / 60, continuous=xc)
     none_failing = np.zeros(120, dtype=bool)
     pick = corrected_excursions(group, back, none_failing)
     assert pick.tolist() == [0]
