@@ -33,6 +33,18 @@ def test_cmu_take_at_30_hz_meets_the_goals() -> None:
         assert local[label]["clean_flag"] <= 0.5, local[label]
 
 
+@pytest.mark.shared_data
+def test_two_offset_runs_on_a_short_take_are_both_corrected() -> None:
+    # Plug-in-Gait at 24 Hz (35 training frames), offset seed 2: two runs of one ankle under
+    # 65° and 57° offsets, four frames apart, the motion beneath partly outside the region.
+    shared_file("c3d", "pig_motion3_ff.c3d")
+    rows = gen.run_case("pig_motion3", 24.0, ("offset",), seeds=3, root=SHARED_DATA)
+    local = [r for r in rows if r["method"] == "local" and r["kind"] == "offset"]
+    assert [r["seed"] for r in local] == [0, 1, 2]
+    assert all(r["recall"] == 1.0 for r in local), local
+    assert all(r["clean_flag"] == 0.0 for r in local), local
+
+
 def test_worst_cases_name_the_worst_dataset() -> None:
     rows = [
         {"dataset": d, "rate": 30.0, "kind": "pop", "seed": s, "method": "local",
