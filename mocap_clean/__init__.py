@@ -10,7 +10,14 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .errors import ConfigError, MocapError, ModelError, ParseError, SkeletonMismatchError
+from .errors import (
+    ConfigError,
+    MocapError,
+    MocapWarning,
+    ModelError,
+    ParseError,
+    SkeletonMismatchError,
+)
 from .motion import Motion
 
 __version__ = "0.1.0"
@@ -27,6 +34,7 @@ __all__ = [
     "CleanResult",
     "ConfigError",
     "MocapError",
+    "MocapWarning",
     "ModelError",
     "ModelSet",
     "Motion",

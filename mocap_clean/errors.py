@@ -7,6 +7,7 @@ from os import PathLike
 __all__ = [
     "ConfigError",
     "MocapError",
+    "MocapWarning",
     "ModelError",
     "ParseError",
     "SkeletonMismatchError",
@@ -77,6 +78,26 @@ class ModelError(MocapError):
 
 class ConfigError(MocapError):
     """A bad option, pipeline file or segment tree."""
+
+
+class MocapWarning(UserWarning):
+    """A file read with a tolerated defect; the message names the file and where, as MocapError does."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | PathLike[str] | None = None,
+        line: int | None = None,
+        frame: int | None = None,
+        joint: str | None = None,
+    ) -> None:
+        self.reason = message
+        self.file = None if file is None else str(file)
+        self.line = line
+        self.frame = frame
+        self.joint = joint
+        super().__init__(MocapError._format(self))  # type: ignore[arg-type]
 
 
 def one_line(exc: BaseException) -> str:

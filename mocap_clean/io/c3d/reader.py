@@ -12,7 +12,7 @@ from ...motion import Motion
 from ..trees import SegmentTree
 from .angles import _read_angles
 from .rotations import _read_rotations
-from .source import _angle_labels, _describe, _has_rotations, _open
+from .source import _angle_labels, _describe, _has_rotations, _open, _rotation_residuals
 
 _KINDS = ("auto", "rotations", "angles")
 
@@ -23,6 +23,7 @@ def read_c3d(
     kind: str = "auto",
     tree: str | os.PathLike[str] | Mapping[str, Any] | SegmentTree | None = None,
     orders: Mapping[str, str | tuple[str, str]] | None = None,
+    bad_poses: str = "error",
 ) -> Motion:
     """Read the joint rotations of a C3D file.
 
@@ -40,6 +41,12 @@ def read_c3d(
     orders : dict, optional
         Per-joint Euler convention overrides for angle files: ``{"LAnkleAngles": "YZX"}`` (sequence)
         or ``{"LAnkleAngles": ("YZX", "YXZ")}`` (sequence, axes of the stored components).
+    bad_poses : {"error", "gap"}
+        What to do with a ROTATION pose that is not a rotation matrix (a damaged file: a flipped
+        or shifted word; the exporters mark the poses they could not solve with NaN and residual
+        −1, which are gaps either way): ``"error"`` refuses the file naming the segment and
+        frame; ``"gap"`` reads such poses as gaps, with a :class:`~mocap_clean.MocapWarning`.
+        Gaps are never changed or written over.
 
     Returns
     -------
@@ -50,7 +57,7 @@ def read_c3d(
     ------
     ParseError
         For a file that is not a whole C3D, or one with no rotations or angles (the message says
-        what the file contains).
+        what the file contains), or damaged ROTATION poses (``bad_poses="error"``).
     ConfigError
         For a bad ``kind``, a tree that does not fit the file, or an ``orders`` key that is not a
         joint of the file.
@@ -58,7 +65,7 @@ def read_c3d(
     p = Path(path)
     if kind not in _KINDS:
         raise ConfigError(f"unknown C3D kind {kind!r}; expected one of {', '.join(_KINDS)}", file=p)
-    c, info, sha = _open(p)
+    c, info, sha, data = _open(p)
     has_rot = _has_rotations(c)
     angle_idx = _angle_labels(c)
     if kind == "auto":
@@ -73,7 +80,8 @@ def read_c3d(
             raise ParseError(
                 f"no ROTATION data (kind='rotations'): the file has {_describe(c)}", file=p
             )
-        return _read_rotations(p, c, info, sha, tree)
+        residuals = _rotation_residuals(data, info)
+        return _read_rotations(p, c, info, sha, tree, residuals, bad_poses)
     if not angle_idx:
         raise ParseError(
             f"no joint angle points (kind='angles'): the file has {_describe(c)}", file=p

@@ -14,23 +14,86 @@ from scipy.spatial.transform import Rotation
 
 from rigidmap import quaternion as Q
 
-from ...errors import MocapError, ParseError
+from ...errors import ConfigError, MocapError, MocapWarning, ParseError
 from ...motion import Motion
 from ..trees import load_tree, theia_tree
 from .source import _labels, _param, _rate
 
+#: Largest |RᵀR − I| element of a stored pose that is still a rotation. C3D stores float32 (≈1e-7)
+#: and exporters compose poses in float32; a flipped or shifted word gives errors of order 1.
+POSE_TOLERANCE = 1e-2
+
+_BAD_POSES = ("error", "gap")
+
+
+def _pose_status(
+    mats: NDArray[np.float64], residuals: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(..., 3, 3) stored rotation blocks → (valid, damaged), both (...).
+
+    A gap is a block holding NaN or a pose whose residual word is negative (how Theia3D and
+    Visual3D mark a frame they could not solve); every other pose must be a rotation matrix
+    (finite, orthonormal within :data:`POSE_TOLERANCE`, determinant > 0), else it is damaged.
+    """
+    gap = np.isnan(mats).any(axis=(-2, -1))
+    if residuals is not None:
+        gap |= residuals < 0
+    finite = np.isfinite(mats).all(axis=(-2, -1))
+    m = np.where(finite[..., None, None], mats, 0.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        err = np.abs(np.swapaxes(m, -1, -2) @ m - np.eye(3)).max(axis=(-2, -1))
+        rotation = finite & (err <= POSE_TOLERANCE) & (np.linalg.det(m) > 0)
+    return ~gap & rotation, ~gap & ~rotation
+
+
+def _pose_problem(mat: NDArray[np.float64]) -> str:
+    """What is wrong with one damaged 3×3 pose, in a few words."""
+    if not np.isfinite(mat).all():
+        return "it holds Inf"
+    with np.errstate(over="ignore", invalid="ignore"):
+        det = float(np.linalg.det(mat))
+        err = float(np.abs(mat.T @ mat - np.eye(3)).max())
+    if not det > 0:
+        return f"determinant {det:.3g}"
+    return f"not orthonormal, |RᵀR − I| up to {err:.3g}"
+
 
 def _matrices_to_quaternions(
-    mats: NDArray[np.float64],
+    mats: NDArray[np.float64], valid: NDArray[np.bool_] | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """(..., 3, 3) rotation matrices → (..., 4) quaternions scalar first, NaN where a matrix has NaN."""
+    """(..., 3, 3) rotation matrices → (..., 4) quaternions scalar first, NaN where not ``valid``.
+
+    ``valid`` defaults to the poses :func:`_pose_status` finds valid (no residuals).
+    """
     shape = mats.shape[:-2]
+    ok = (_pose_status(mats)[0] if valid is None else valid).reshape(-1)
     flat = mats.reshape(-1, 3, 3)
-    ok = np.isfinite(flat).all(axis=(1, 2))
     q = np.full((flat.shape[0], 4), np.nan)
     if ok.any():
         q[ok] = Q.from_rotation(Rotation.from_matrix(flat[ok]))
     return q.reshape(*shape, 4), ok.reshape(shape)
+
+
+def _damaged_poses(
+    p: Path,
+    mats: NDArray[np.float64],
+    damaged: NDArray[np.bool_],
+    labels: list[str],
+    bad_poses: str,
+) -> None:
+    """Refuse damaged poses (``bad_poses="error"``) or warn that they are read as gaps."""
+    n_bad = int(damaged.sum())
+    if not n_bad:
+        return
+    f = int(np.flatnonzero(damaged.any(axis=0))[0])
+    s = int(np.flatnonzero(damaged[:, f])[0])
+    what = (
+        f"segment {labels[s]!r}: the pose is not a rotation matrix ({_pose_problem(mats[s, f])}); "
+        f"{n_bad} of {damaged.size} poses are damaged"
+    )
+    if bad_poses == "error":
+        raise ParseError(f"{what}; bad_poses='gap' reads them as gaps", file=p, frame=f)
+    warnings.warn(MocapWarning(f"{what}, read as gaps", file=p, frame=f), stacklevel=4)
 
 
 def _unit_or_nan(q: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -40,7 +103,19 @@ def _unit_or_nan(q: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np
     return out
 
 
-def _read_rotations(p: Path, c: Any, info: dict[str, Any], sha: str, tree: Any) -> Motion:
+def _read_rotations(
+    p: Path,
+    c: Any,
+    info: dict[str, Any],
+    sha: str,
+    tree: Any,
+    residuals: NDArray[np.float64] | None,
+    bad_poses: str = "error",
+) -> Motion:
+    if bad_poses not in _BAD_POSES:
+        raise ConfigError(
+            f"unknown bad_poses {bad_poses!r}; expected one of {', '.join(_BAD_POSES)}", file=p
+        )
     rot = np.asarray(c["data"]["rotations"], dtype=np.float64)  # (4, 4, S, F)
     n_seg = rot.shape[2]
     labels = _labels(c, "ROTATION")
@@ -49,7 +124,11 @@ def _read_rotations(p: Path, c: Any, info: dict[str, Any], sha: str, tree: Any) 
     seg_tree = theia_tree() if tree is None else load_tree(tree)
     match = seg_tree.match(labels, file=p)
     mats = np.moveaxis(rot, (0, 1), (-2, -1))  # (S, F, 4, 4)
-    seg_q, seg_ok = _matrices_to_quaternions(mats[..., :3, :3])
+    if residuals is not None and residuals.shape != (mats.shape[1], n_seg):
+        residuals = None  # the block is not where the parameters say; NaN marks the gaps then
+    valid, damaged = _pose_status(mats[..., :3, :3], None if residuals is None else residuals.T)
+    _damaged_poses(p, mats[..., :3, :3], damaged, labels, bad_poses)
+    seg_q, seg_ok = _matrices_to_quaternions(mats[..., :3, :3], valid)
     seg_q = Q.make_continuous(np.swapaxes(seg_q, 0, 1), axis=0)  # (F, S, 4)
     seg_ok = seg_ok.T  # (F, S)
     translations = np.swapaxes(mats[..., :3, 3], 0, 1).copy()  # (F, S, 3)

@@ -8,13 +8,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ...errors import ParseError
 from .structure import check_c3d_structure
 
 
-def _open(path: Path) -> tuple[Any, dict[str, Any], str]:
-    """Check and parse a C3D with ezc3d; return (c3d, structure, sha256 of the bytes)."""
+def _open(path: Path) -> tuple[Any, dict[str, Any], str, bytes]:
+    """Check and parse a C3D with ezc3d; return (c3d, structure, sha256 of the bytes, the bytes)."""
     import ezc3d
 
     try:
@@ -48,7 +49,28 @@ def _open(path: Path) -> tuple[Any, dict[str, Any], str]:
             f"truncated C3D: {rot.shape[3]} rotation frames read, the file declares {want}",
             file=path,
         )
-    return c, info, hashlib.sha256(data).hexdigest()
+    return c, info, hashlib.sha256(data).hexdigest(), data
+
+
+def _rotation_residuals(data: bytes, info: dict[str, Any]) -> NDArray[np.float64] | None:
+    """The residual word of every ROTATION pose, (F, S) (−1 marks a pose the exporter could not
+    solve); None without a ROTATION block. ezc3d does not return it.
+    """
+    n_seg = int(info["rotation_segments"])
+    n_frames = int(info["frames"]) * int(info["rotation_ratio"])
+    count = n_frames * n_seg * 17
+    start = int(info["rotation_offset"])
+    if not n_seg or start < 0 or start + 4 * count > len(data):
+        return None
+    proc = info["processor"]
+    raw = np.frombuffer(data, dtype=">f4" if proc == 86 else "<f4", count=count, offset=start)
+    words = raw.reshape(n_frames, n_seg, 17)[..., 16].astype(np.float64)
+    if proc == 85:  # DEC F-float: 16-bit words swapped, exponent bias 2 higher than IEEE
+        u = np.frombuffer(data, dtype="<u4", count=count, offset=start).reshape(n_frames, n_seg, 17)
+        u = u[..., 16]
+        words = (((u & 0xFFFF) << 16) | (u >> 16)).astype("<u4").view("<f4") / 4.0
+        words = words.astype(np.float64)
+    return words
 
 
 def _param(c: Any, group: str, name: str, default: Any = None) -> Any:

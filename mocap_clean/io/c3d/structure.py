@@ -7,10 +7,11 @@ from __future__ import annotations
 import math
 import os
 import struct
+import warnings
 from pathlib import Path
 from typing import Any
 
-from ...errors import ParseError
+from ...errors import MocapWarning, ParseError
 
 #: The C3D header counts frames in 16 bits; ezc3d silently truncates longer files on write.
 MAX_C3D_FRAMES = 65_535
@@ -75,14 +76,22 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
     if proc not in (84, 85, 86):
         raise ParseError(f"not a C3D file (unknown processor type {proc})", file=p)
     big = proc == 86
-    pend = poff + nblocks * 512
-    if nblocks < 1 or pend > n:
+    declared_end = poff + nblocks * 512
+    if nblocks < 1 or declared_end > n:
         raise ParseError(
-            f"truncated C3D: the parameter section ({nblocks} blocks) ends at byte {pend}, "
+            f"truncated C3D: the parameter section ({nblocks} blocks) ends at byte {declared_end}, "
             f"the file has {n}",
             file=p,
         )
+    # Some exporters (Theia3D) declare fewer parameter blocks than their records take; ezc3d
+    # follows the records' links instead. Records are allowed up to the data section (or the end
+    # of the file), and a file whose records do run past the declared blocks is read with a warning.
+    dstart_block = _uint16(b, 16, big)
+    pend = n
+    if (dstart_block - 1) * 512 >= declared_end:
+        pend = min(n, (dstart_block - 1) * 512)
     groups: dict[int, str] = {}
+    last_end = poff + 4
     raw_params: list[tuple[int, str, int, tuple[int, ...], bytes]] = []
 
     def corrupt(what: str, at: int) -> ParseError:
@@ -122,6 +131,7 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
         if q + 1 > pend or q + 1 + b[q] > pend:
             raise corrupt(f"record {name} runs past the section", pos)
         end = q + 1 + b[q]
+        last_end = end
         if nxt == 0:
             break
         new = off_pos + nxt
@@ -131,6 +141,15 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
             )
         pos = new
     params = {(groups.get(gid, f"#{gid}"), name): (t, d, v) for gid, name, t, d, v in raw_params}
+    if last_end > declared_end:
+        warnings.warn(
+            MocapWarning(
+                f"the parameter records run to byte {last_end}, past the {nblocks} parameter "
+                f"blocks the header declares (byte {declared_end}); read as the records link them",
+                file=p,
+            ),
+            stacklevel=2,
+        )
 
     def pint(group: str, name: str) -> int | None:
         item = params.get((group, name))
@@ -162,7 +181,11 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
     frames = max(last - first + 1, 0)
     pframes = pint("POINT", "FRAMES")
     if pframes:
-        frames = min(frames, pframes) if frames else pframes
+        frames = pframes  # ezc3d reads POINT:FRAMES frames whatever the header's range says
+    if math.isnan(scale) or (scale >= 0 and (math.isinf(scale) or scale == 0)):
+        # NaN leaves the storage (float or integer) unknown; 0 or ±Inf would scale every
+        # integer value to 0 or Inf.
+        raise ParseError(f"corrupt C3D: the point scale factor is {scale}", file=p)
     bpv = 4 if scale < 0 else 2
     if frames and (npts or nanalog):
         if dstart < 1:
@@ -177,6 +200,20 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
                 file=p,
             )
     analog_used = pint("ANALOG", "USED") or 0
+    if analog_used:
+        # ezc3d reads ANALOG:RATE / POINT:RATE samples of each channel per frame, not the header's
+        # count: an inconsistent rate would have it read the data misaligned, or allocate without
+        # bound.
+        arate, prate = pfloat("ANALOG", "RATE"), pfloat("POINT", "RATE")
+        if arate is not None and prate is not None and (arate != 0 or nanalog):
+            ok = math.isfinite(arate) and math.isfinite(prate) and prate > 0 and arate >= 0
+            per_frame = arate / prate if ok else math.nan
+            if not math.isfinite(per_frame) or round(per_frame) * analog_used != nanalog:
+                raise ParseError(
+                    f"corrupt C3D: ANALOG:RATE {arate:g} / POINT:RATE {prate:g} × {analog_used} "
+                    f"channels does not give the {nanalog} analog samples per frame of the header",
+                    file=p,
+                )
     if nanalog or analog_used:
         # ezc3d dereferences one SCALE and OFFSET per channel without checking (a segfault).
         for name in ("SCALE", "OFFSET"):

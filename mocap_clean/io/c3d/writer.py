@@ -18,7 +18,7 @@ from rigidmap import quaternion as Q
 from ...errors import MocapError
 from ...motion import Motion
 from ..atomic import atomic_path, check_not_input
-from .rotations import _matrices_to_quaternions
+from .rotations import _matrices_to_quaternions, _pose_status
 from .structure import MAX_C3D_FRAMES, check_c3d_structure
 
 #: Column-major positions of the 3×3 rotation block in a stored 4×4 pose (element k is row k % 4,
@@ -151,7 +151,10 @@ def _patch_rotations(motion: Motion, info: dict[str, Any], out: bytearray, targe
         out, dtype="<f4", count=n_frames * n_seg * _ROT_WORDS, offset=info["rotation_offset"]
     ).reshape(n_frames, n_seg, _ROT_WORDS)
     mats = block[..., :16].reshape(n_frames, n_seg, 4, 4).swapaxes(-1, -2)  # [f, s, row, col]
-    g_file, ok_file = _matrices_to_quaternions(mats[..., :3, :3].astype(np.float64))  # (F, S, ·)
+    # the reader's own notion of a pose: NaN, residual −1 and damaged poses are gaps
+    file_mats = mats[..., :3, :3].astype(np.float64)
+    valid = _pose_status(file_mats, block[..., 16].astype(np.float64))[0]
+    g_file, ok_file = _matrices_to_quaternions(file_mats, valid)  # (F, S, ·)
     g_file = g_file[:, segs]  # (F, J, 4)
     ok = ok_file[:, segs]
     parents = motion.parents
