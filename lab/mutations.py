@@ -46,12 +46,14 @@ class C3DLayout:
         self.segments = int(info["rotation_segments"])
         self.rot_start = info["rotation_offset"] if self.segments else None
         self.rot_frames = info["frames"] * info["rotation_ratio"] if self.segments else 0
-        self.values = _parameter_values(data, self.param_start, self.param_end)
+        self.values = _parameter_values(data, self.param_start, self.data_start)
+        """``{(GROUP, NAME): (byte offset of the value, type)}``."""
 
 
-def _parameter_values(data: bytes, start: int, end: int) -> dict[tuple[int, str], tuple[int, int]]:
-    """``{(group id, NAME): (byte offset of the value, type)}`` of the parameter records."""
-    out: dict[tuple[int, str], tuple[int, int]] = {}
+def _parameter_values(data: bytes, start: int, end: int) -> dict[tuple[str, str], tuple[int, int]]:
+    """``{(GROUP, NAME): (byte offset of the value, type)}`` of the parameter records."""
+    groups: dict[int, str] = {}
+    found: list[tuple[int, str, int, int]] = []
     pos = start + 4
     while pos + 2 <= end:
         nlen = abs(struct.unpack_from("b", data, pos)[0])
@@ -65,11 +67,13 @@ def _parameter_values(data: bytes, start: int, end: int) -> dict[tuple[int, str]
             q = link + 2
             ptype = struct.unpack_from("b", data, q)[0]
             ndim = data[q + 1]
-            out[(gid, name)] = (q + 2 + ndim, ptype)
+            found.append((gid, name, q + 2 + ndim, ptype))
+        elif gid < 0:
+            groups[-gid] = name
         if nxt <= 0:
             break
         pos = link + nxt
-    return out
+    return {(groups.get(g, f"#{g}"), name): (off, t) for g, name, off, t in found}
 
 
 def _f32(value: float, processor: int) -> bytes:
@@ -128,8 +132,9 @@ def _nan_inf(b: bytearray, lay: C3DLayout, rnd: random.Random) -> None:
 
 def _bad_matrix(rnd: random.Random) -> np.ndarray:
     """A 3×3 that is not a rotation: a reflection, a scaled or sheared rotation, zeros, random."""
-    q = np.array([rnd.gauss(0, 1) for _ in range(4)])
-    w, x, y, z = q / np.linalg.norm(q)
+    q = np.array([rnd.uniform(-1.0, 1.0) for _ in range(4)])
+    norm = np.linalg.norm(q)
+    w, x, y, z = q / norm if 1e-6 < norm < 1e6 else (1.0, 0.0, 0.0, 0.0)
     r = np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],

@@ -3,8 +3,13 @@
 Two kinds of C3D carry joint rotations:
 
 ``"rotations"`` — a ROTATION group (Theia3D, Visual3D)
-    A 4×4 global pose per segment per frame (``ROTATION:LABELS``, e.g. ``pelvis_4X4``). A matrix
-    holding NaN is a gap: ``valid`` is False and the quaternion NaN, never filled. Joint rotations
+    A 4×4 global pose per segment per frame (``ROTATION:LABELS``, e.g. ``pelvis_4X4``), and a
+    residual word. A pose holding NaN, or with residual −1, is a gap (how Theia3D and Visual3D
+    mark a frame they could not solve): ``valid`` is False and the quaternion NaN, never filled.
+    Any other pose must be a rotation (orthonormal within ``POSE_TOLERANCE``, determinant > 0,
+    no Inf); one that is not comes from a damaged file (a flipped, dropped or repeated word) and
+    is refused, naming the segment and frame, unless ``bad_poses="gap"`` reads it as a gap with
+    a :class:`~mocap_clean.MocapWarning` (its bytes are still written back as read). Joint rotations
     are ``parent⁻¹ · child`` over a segment tree (:mod:`mocap_clean.io.trees`; the Theia3D default
     tree is used when no tree is given); a root's joint rotation is its global orientation. A joint
     is valid where its segment and its parent segment both are. Rotation matrices are converted with
@@ -47,7 +52,10 @@ added ``EZC3D`` group and empty ``ROTATION`` group, renumbered ``DATA_START``, e
 
 Known ezc3d behaviours handled here: ezc3d reads a truncated file without error (fewer frames, or
 garbage) and can abort the interpreter on some, so the file's header, parameter section and declared
-data sizes are checked before ezc3d sees it (:func:`check_c3d_structure`); changed takes of more than
+data sizes are checked before ezc3d sees it (:func:`check_c3d_structure`), with the frame
+count and analog samples per frame ezc3d itself derives (``POINT:FRAMES``, ``ANALOG:RATE`` /
+``POINT:RATE``); parameter records that run past the parameter blocks the header declares but
+end before the data are read, as ezc3d reads them, with a :class:`~mocap_clean.MocapWarning`; changed takes of more than
 65,535 frames are refused (the header's 16-bit frame count; ezc3d's writer would truncate them);
 rotations are stored as float32, so a changed pose is exact only to ≈6e-8 per matrix element. A NaN
 point may carry residual 0; both NaN and a negative residual mark a gap.

@@ -27,29 +27,30 @@ _BAD_POSES = ("error", "gap")
 
 
 def _pose_status(
-    mats: NDArray[np.float64], residuals: NDArray[np.float64] | None = None
+    poses: NDArray[np.float64], residuals: NDArray[np.float64] | None = None
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """(..., 3, 3) stored rotation blocks → (valid, damaged), both (...).
+    """(..., 3, 4) stored poses (rotation block and translation) → (valid, damaged), both (...).
 
-    A gap is a block holding NaN or a pose whose residual word is negative (how Theia3D and
-    Visual3D mark a frame they could not solve); every other pose must be a rotation matrix
-    (finite, orthonormal within :data:`POSE_TOLERANCE`, determinant > 0), else it is damaged.
+    A gap is a pose holding NaN or one whose residual word is negative (how Theia3D and
+    Visual3D mark a frame they could not solve); every other pose must hold a rotation matrix
+    (orthonormal within :data:`POSE_TOLERANCE`, determinant > 0) and no Inf, else it is damaged.
     """
-    gap = np.isnan(mats).any(axis=(-2, -1))
+    gap = np.isnan(poses).any(axis=(-2, -1))
     if residuals is not None:
         gap |= residuals < 0
-    finite = np.isfinite(mats).all(axis=(-2, -1))
-    m = np.where(finite[..., None, None], mats, 0.0)
+    finite = np.isfinite(poses).all(axis=(-2, -1))
+    m = np.where(finite[..., None, None], poses[..., :3], 0.0)
     with np.errstate(over="ignore", invalid="ignore"):
         err = np.abs(np.swapaxes(m, -1, -2) @ m - np.eye(3)).max(axis=(-2, -1))
         rotation = finite & (err <= POSE_TOLERANCE) & (np.linalg.det(m) > 0)
     return ~gap & rotation, ~gap & ~rotation
 
 
-def _pose_problem(mat: NDArray[np.float64]) -> str:
-    """What is wrong with one damaged 3×3 pose, in a few words."""
-    if not np.isfinite(mat).all():
+def _pose_problem(pose: NDArray[np.float64]) -> str:
+    """What is wrong with one damaged (3, 4) pose, in a few words."""
+    if not np.isfinite(pose).all():
         return "it holds Inf"
+    mat = pose[:, :3]
     with np.errstate(over="ignore", invalid="ignore"):
         det = float(np.linalg.det(mat))
         err = float(np.abs(mat.T @ mat - np.eye(3)).max())
@@ -63,7 +64,7 @@ def _matrices_to_quaternions(
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """(..., 3, 3) rotation matrices → (..., 4) quaternions scalar first, NaN where not ``valid``.
 
-    ``valid`` defaults to the poses :func:`_pose_status` finds valid (no residuals).
+    ``valid`` defaults to the rotations :func:`_pose_status` finds valid (no residuals).
     """
     shape = mats.shape[:-2]
     ok = (_pose_status(mats)[0] if valid is None else valid).reshape(-1)
@@ -126,8 +127,8 @@ def _read_rotations(
     mats = np.moveaxis(rot, (0, 1), (-2, -1))  # (S, F, 4, 4)
     if residuals is not None and residuals.shape != (mats.shape[1], n_seg):
         residuals = None  # the block is not where the parameters say; NaN marks the gaps then
-    valid, damaged = _pose_status(mats[..., :3, :3], None if residuals is None else residuals.T)
-    _damaged_poses(p, mats[..., :3, :3], damaged, labels, bad_poses)
+    valid, damaged = _pose_status(mats[..., :3, :], None if residuals is None else residuals.T)
+    _damaged_poses(p, mats[..., :3, :], damaged, labels, bad_poses)
     seg_q, seg_ok = _matrices_to_quaternions(mats[..., :3, :3], valid)
     seg_q = Q.make_continuous(np.swapaxes(seg_q, 0, 1), axis=0)  # (F, S, 4)
     seg_ok = seg_ok.T  # (F, S)
@@ -145,10 +146,10 @@ def _read_rotations(
 
     # Mean offset of each segment origin in its parent's frame (file units), for display only.
     t = translations[:, segs]
-    rel = t - t[:, np.maximum(parents, 0)]
-    rel_local = Q.rotate(Q.conjugate(np.where(valid[..., None], pq, np.nan)), rel)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), np.errstate(all="ignore"):  # NaN at gaps; huge translations
         warnings.simplefilter("ignore", RuntimeWarning)
+        rel = t - t[:, np.maximum(parents, 0)]
+        rel_local = Q.rotate(Q.conjugate(np.where(valid[..., None], pq, np.nan)), rel)
         offsets = np.nanmean(np.where(valid[..., None], rel_local, np.nan), axis=0)
     offsets = np.where(has_parent[:, None] & np.isfinite(offsets), offsets, 0.0)
 

@@ -63,14 +63,15 @@ def _rotation_residuals(data: bytes, info: dict[str, Any]) -> NDArray[np.float64
     if not n_seg or start < 0 or start + 4 * count > len(data):
         return None
     proc = info["processor"]
-    raw = np.frombuffer(data, dtype=">f4" if proc == 86 else "<f4", count=count, offset=start)
-    words = raw.reshape(n_frames, n_seg, 17)[..., 16].astype(np.float64)
     if proc == 85:  # DEC F-float: 16-bit words swapped, exponent bias 2 higher than IEEE
         u = np.frombuffer(data, dtype="<u4", count=count, offset=start).reshape(n_frames, n_seg, 17)
         u = u[..., 16]
-        words = (((u & 0xFFFF) << 16) | (u >> 16)).astype("<u4").view("<f4") / 4.0
-        words = words.astype(np.float64)
-    return words
+        words = (((u & 0xFFFF) << 16) | (u >> 16)).astype("<u4").view("<f4")
+    else:
+        raw = np.frombuffer(data, dtype=">f4" if proc == 86 else "<f4", count=count, offset=start)
+        words = raw.reshape(n_frames, n_seg, 17)[..., 16]
+    with np.errstate(invalid="ignore"):  # a signalling NaN word is a NaN residual
+        return words.astype(np.float64) / (4.0 if proc == 85 else 1.0)
 
 
 def _param(c: Any, group: str, name: str, default: Any = None) -> Any:

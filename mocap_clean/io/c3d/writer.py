@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +16,7 @@ from numpy.typing import NDArray
 
 from rigidmap import quaternion as Q
 
-from ...errors import MocapError
+from ...errors import MocapError, MocapWarning
 from ...motion import Motion
 from ..atomic import atomic_path, check_not_input
 from .rotations import _matrices_to_quaternions, _pose_status
@@ -87,7 +88,9 @@ def write_c3d(motion: Motion, path: str | os.PathLike[str], *, overwrite: bool =
         raise MocapError(
             f"the input C3D {src} changed since it was read; read it again", file=target
         )
-    info = check_c3d_structure(src, data)
+    with warnings.catch_warnings():  # the reader warned about the tolerated defects already
+        warnings.simplefilter("ignore", MocapWarning)
+        info = check_c3d_structure(src, data)
     rotations = motion.raw["kind"] == "rotations"
     n_file = info["frames"] * (info["rotation_ratio"] if rotations else 1)
     fidx = motion.raw.get("frame_index")
@@ -152,9 +155,9 @@ def _patch_rotations(motion: Motion, info: dict[str, Any], out: bytearray, targe
     ).reshape(n_frames, n_seg, _ROT_WORDS)
     mats = block[..., :16].reshape(n_frames, n_seg, 4, 4).swapaxes(-1, -2)  # [f, s, row, col]
     # the reader's own notion of a pose: NaN, residual −1 and damaged poses are gaps
-    file_mats = mats[..., :3, :3].astype(np.float64)
-    valid = _pose_status(file_mats, block[..., 16].astype(np.float64))[0]
-    g_file, ok_file = _matrices_to_quaternions(file_mats, valid)  # (F, S, ·)
+    file_poses = mats[..., :3, :].astype(np.float64)
+    valid = _pose_status(file_poses, block[..., 16].astype(np.float64))[0]
+    g_file, ok_file = _matrices_to_quaternions(file_poses[..., :3], valid)  # (F, S, ·)
     g_file = g_file[:, segs]  # (F, J, 4)
     ok = ok_file[:, segs]
     parents = motion.parents
