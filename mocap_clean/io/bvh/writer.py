@@ -37,6 +37,33 @@ def _format_values(vals: NDArray[np.float64], precision: int | None) -> list[str
     return out
 
 
+def _file_decimals(
+    u: NDArray[np.uint8], t_start: NDArray[np.int64], t_end: NDArray[np.int64]
+) -> int | None:
+    """The most digits after the decimal point among the positional numbers of the given tokens:
+    the precision the file was written with (exporters write a fixed number of decimals, some
+    trimming trailing zeros). Numbers in exponent form do not count; None when every number is
+    in exponent form (no fixed precision to keep).
+    """
+    starts = t_start.reshape(-1)
+    ends = t_end.reshape(-1)
+    if starts.size == 0:
+        return None
+    lens = ends - starts
+    idx = np.repeat(starts - np.concatenate(([0], np.cumsum(lens)[:-1])), lens)
+    idx += np.arange(idx.size)
+    c = u[idx]
+    ends_at = np.cumsum(lens)
+    exp = np.zeros(lens.size, dtype=bool)
+    exp[np.searchsorted(ends_at, np.flatnonzero((c == ord("e")) | (c == ord("E"))), "right")] = True
+    if exp.all():
+        return None
+    dots = np.flatnonzero(c == ord("."))
+    token = np.searchsorted(ends_at, dots, side="right")
+    keep = ~exp[token]
+    return int((ends_at[token[keep]] - dots[keep] - 1).max(initial=0))
+
+
 def _token_bounds(
     u: NDArray[np.uint8], span_start: NDArray[np.int64], span_end: NDArray[np.int64], n_tok: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -166,6 +193,14 @@ def _write_preserving(motion: Motion, f: Any, precision: int | None) -> None:
     cell_c = cell_c[order]
 
     u = np.frombuffer(body, dtype=np.uint8)
+    # Token bounds of the changed cells, from the rows that hold them.
+    rows_needed, inv = np.unique(cell_r, return_inverse=True)
+    o_needed = fi[rows_needed]
+    t_start, t_end = _token_bounds(u, rs[o_needed], rs[o_needed + 1], n_ch)
+    c_start = t_start[inv, cell_c]
+    c_end = t_end[inv, cell_c]
+    if precision is None:
+        precision = _file_decimals(u, t_start, t_end)
     text = _format_values(values[cell_r, cell_c], precision)
     new_buf = "".join(text).encode("ascii")
     new_len = np.fromiter(map(len, text), dtype=np.int64, count=len(text))
@@ -173,13 +208,6 @@ def _write_preserving(motion: Motion, f: Any, precision: int | None) -> None:
     nl_bytes = raw.get("newline", "\n").encode("ascii")
     nl_off = u.size + len(new_buf)
     src = np.concatenate((u, np.frombuffer(new_buf, np.uint8), np.frombuffer(nl_bytes, np.uint8)))
-
-    # Token bounds of the changed cells, from the rows that hold them.
-    rows_needed, inv = np.unique(cell_r, return_inverse=True)
-    o_needed = fi[rows_needed]
-    t_start, t_end = _token_bounds(u, rs[o_needed], rs[o_needed + 1], n_ch)
-    c_start = t_start[inv, cell_c]
-    c_end = t_end[inv, cell_c]
 
     # Per output row r with k changed cells: body pieces [row start, s1), [e1, s2), …,
     # [ek, row end) with the new texts between them (2k + 1 segments), then a line ending if
@@ -305,9 +333,10 @@ def write_bvh(
     A motion read by :func:`read_bvh` is written from its raw data: the header text exactly as read
     (the ``Frames:`` count corrected for a frame subset), every cell not in ``motion.changed``
     with its original text, and the rotation cells of changed (frame, joint) pairs as
-    ``motion.values`` holds them — shortest round-trip text (float64 exact, positional
-    notation), or ``precision`` digits after the decimal point. An unmodified motion is written
-    back byte for byte. A motion without BVH raw data is written fresh from its skeleton fields and
+    ``motion.values`` holds them, rounded to the file's own number of decimals (the most digits
+    after the point among the numbers of the rows they are written into; a file with numbers
+    in exponent form gets the shortest round-trip text, float64 exact, positional), or to
+    ``precision`` decimals. An unmodified motion is written back byte for byte. A motion without BVH raw data is written fresh from its skeleton fields and
     values (or from its quaternions, as Euler angles in each joint's order, ``"ZXY"`` by default).
 
     Parameters
@@ -318,7 +347,8 @@ def write_bvh(
     overwrite : bool
         Replace an existing file.
     precision : int, optional
-        Decimals for changed (or fresh) values instead of the shortest round-trip text.
+        Decimals for changed (or fresh) values, instead of the file's own (or, for a fresh file,
+        the shortest round-trip text).
 
     Raises
     ------

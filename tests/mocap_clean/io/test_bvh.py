@@ -49,6 +49,33 @@ def independent_values(path: Path) -> np.ndarray:
     return np.array([[float(t) for t in row] for row in motion_rows(path)], dtype=np.float64)
 
 
+def file_decimals(path: Path) -> int:
+    """The most digits after the decimal point among a BVH's positional frame values (an
+    independent reading; numbers in exponent form do not count).
+    """
+    return max(
+        len(t.split(b".")[1]) if b"." in t else 0
+        for row in motion_rows(path)
+        for t in row
+        if b"e" not in t.lower()
+    )
+
+
+def rounding_deg(path: Path) -> float:
+    """How far (degrees) a rotation written with the file's decimals may be from its float64
+    value: each of the three Euler angles moves by at most half a unit of the last decimal, and
+    the composed rotation by at most their sum.
+    """
+    return 1.5 * 10.0 ** -file_decimals(path) + 1e-9
+
+
+def assert_changed_text(out: Path, values: np.ndarray, cells: np.ndarray, decimals: int) -> None:
+    """The changed cells of ``out`` (boolean (F, C)) hold ``values`` with ``decimals`` decimals."""
+    rows = motion_rows(out)
+    for f, c in np.argwhere(cells):
+        assert rows[f][c].decode() == f"{values[f, c]:.{decimals}f}", (f, c)
+
+
 def scipy_quaternions(m: Motion) -> np.ndarray:
     out = np.zeros((m.n_frames, m.n_joints, 4))
     out[..., 0] = 1.0
@@ -141,8 +168,16 @@ def test_cmu_skeleton_and_unwrapped_angles(tmp_path: Path) -> None:
     out = tmp_path / "edited.bvh"
     write_bvh(edited, out)
     back = read_bvh(out)
+    # written with the file's four decimals: the new rotation to within that rounding
+    path = shared_file("bvh", "cmu_01_01.bvh")
+    assert file_decimals(path) == 4
     ang = np.degrees(Q.angle(back.quaternions[fr, jo], new))
-    assert ang.max() < 1e-9
+    assert ang.max() < rounding_deg(path)
+    changed = np.zeros(m.values.shape, dtype=bool)
+    for f, j in cells:
+        changed[f, m.rotation_columns[j]] = True
+    assert_changed_text(out, edited.values, changed, 4)
+    np.testing.assert_array_equal(back.values[~changed], m.values[~changed])
     for f, j in cells:
         c = m.rotation_columns[j]
         assert np.abs(back.values[f, c] - m.values[f, c]).max() < 10.0
@@ -194,12 +229,16 @@ def test_replace_write_read(source: tuple[str, str], tmp_path: Path) -> None:
     back = read_bvh(out)
     assert back.joint_names == m.joint_names
     assert back.raw["header"] == m.raw["header"]
-    # the changed cells hold the new rotation
-    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < 1e-9
-    # every other cell keeps its text; changed rotation angles move by less than 180°
+    # the changed cells hold the new rotation, written with the file's own decimals
+    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < rounding_deg(path)
     changed_cols = np.zeros(m.values.shape, dtype=bool)
     for f, j in zip(fr, jo, strict=True):
         changed_cols[f, m.rotation_columns[j]] = True
+    decimals = file_decimals(path)
+    assert_changed_text(out, edited.values, changed_cols, decimals)
+    half = 0.5 * 10.0**-decimals
+    assert np.abs(back.values - edited.values)[changed_cols].max() <= half * (1 + 1e-9)
+    # every other cell keeps its text; changed rotation angles move by less than 180°
     before = motion_rows(path)
     after = motion_rows(out)
     assert len(after) == len(before)
@@ -218,20 +257,48 @@ def test_replace_write_read(source: tuple[str, str], tmp_path: Path) -> None:
     assert (b"\r\n" in out.read_bytes()) == (b"\r\n" in path.read_bytes())
 
 
-def test_changed_text_is_shortest_round_trip(tmp_path: Path) -> None:
-    m = read_bvh(fixture("bvh/orders/order_ZXY.bvh"))
+def test_changed_text_has_the_files_decimals(tmp_path: Path) -> None:
+    path = fixture("bvh/orders/order_ZXY.bvh")
+    m = read_bvh(path)
+    decimals = file_decimals(path)
     new = Q.exp_map(np.array([[0.1, 0.2, 0.3]]))
     edited = m.replace_rotations([3], [1], new)
     out = tmp_path / "a.bvh"
     write_bvh(edited, out)
-    row = motion_rows(out)[3]
     cols = m.rotation_columns[1]
-    assert [float(t) for t in (row[c] for c in cols)] == edited.values[3, cols].tolist()
-    assert all(repr(float(row[c])) == row[c].decode() for c in cols)
+    row = motion_rows(out)[3]
+    assert [row[c].decode() for c in cols] == [f"{v:.{decimals}f}" for v in edited.values[3, cols]]
+    back = read_bvh(out)
+    assert np.degrees(Q.angle(back.quaternions[3, 1], new[0])) < rounding_deg(path)
+    # every other byte as read: only the three changed numbers differ
+    a, b = path.read_bytes().split(b"\n"), out.read_bytes().split(b"\n")
+    k = next(i for i, ln in enumerate(a) if ln.lower().startswith(b"frame time")) + 1 + 3
+    assert [i for i in range(len(a)) if a[i] != b[i]] == [k]
+    assert [t for i, t in enumerate(a[k].split()) if i not in cols] == [
+        t for i, t in enumerate(b[k].split()) if i not in cols
+    ]
     write_bvh(edited, tmp_path / "p.bvh", precision=3)
     row3 = motion_rows(tmp_path / "p.bvh")[3]
     assert all(len(row3[c].split(b".")[1]) == 3 for c in cols)
     np.testing.assert_allclose([float(row3[c]) for c in cols], edited.values[3, cols], atol=0.0005)
+
+
+def test_changed_text_without_fixed_decimals_is_shortest_round_trip(tmp_path: Path) -> None:
+    """Rows whose numbers are all in exponent form have no fixed precision: float64 round trip."""
+    path = fixture("bvh/orders/order_ZXY.bvh")
+    lines = path.read_bytes().split(b"\n")
+    k = next(i for i, ln in enumerate(lines) if ln.lower().startswith(b"frame time")) + 1 + 3
+    toks = lines[k].split(b" ")
+    lines[k] = b" ".join(b"%.4e" % float(t) for t in toks)
+    src = tmp_path / "exp.bvh"
+    src.write_bytes(b"\n".join(lines))
+    m = read_bvh(src)
+    edited = m.replace_rotations([3], [1], Q.exp_map(np.array([[0.1, 0.2, 0.3]])))
+    write_bvh(edited, tmp_path / "a.bvh")
+    row = motion_rows(tmp_path / "a.bvh")[3]
+    cols = m.rotation_columns[1]
+    assert [float(row[c]) for c in cols] == edited.values[3, cols].tolist()
+    assert all(repr(float(row[c])) == row[c].decode() for c in cols)
 
 
 @pytest.mark.shared_data
@@ -250,7 +317,7 @@ def test_select_frames_write(tmp_path: Path) -> None:
     assert back.raw["header"].replace("Frames: 5", "Frames: 45") == m.raw["header"]
     untouched = ~np.isin(np.arange(5), fr)
     np.testing.assert_array_equal(back.values[untouched], m.values[idx][untouched])
-    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < 1e-9
+    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < rounding_deg(path)
     # a slice keeps the original row text
     s = m.select_frames(slice(5, 9))
     write_bvh(s, tmp_path / "slice.bvh")
@@ -331,7 +398,7 @@ def test_every_euler_order(order: str, tmp_path: Path) -> None:
     fr, jo, new = perturb(m, 25, 20.0, seed=5)
     write_bvh(m.replace_rotations(fr, jo, new), tmp_path / "edit.bvh")
     back = read_bvh(tmp_path / "edit.bvh")
-    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < 1e-9
+    assert np.degrees(Q.angle(back.quaternions[fr, jo], new)).max() < rounding_deg(path)
     # the mixed file has one joint in this order
     mixed = read_bvh(fixture("bvh/orders_mixed.bvh"))
     j = mixed.joint_names.index(f"J_{order}")
