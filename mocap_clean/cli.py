@@ -18,6 +18,7 @@ import functools
 import json
 import math
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -26,7 +27,7 @@ import typer
 
 from . import __version__
 from .engines import Engine
-from .errors import ConfigError, MocapError
+from .errors import ConfigError, MocapError, MocapWarning
 from .io import READERS, normalise_read_options, read_motion
 
 # The commands import the modules they run (batch, pipeline, reports) and rich inside their
@@ -56,11 +57,13 @@ def command(name: str | None = None, **kwargs: Any) -> Callable[[F], F]:
     def decorate(func: F) -> F:
         @functools.wraps(func)
         def run(*args: Any, **kw: Any) -> Any:
-            try:
-                return func(*args, **kw)
-            except MocapError as exc:
-                _error_line(exc)
-                raise typer.Exit(EXIT_USAGE) from None
+            with warnings.catch_warnings():
+                warnings.showwarning = _warning_line
+                try:
+                    return func(*args, **kw)
+                except MocapError as exc:
+                    _error_line(exc)
+                    raise typer.Exit(EXIT_USAGE) from None
 
         app.command(name, **kwargs)(run)
         return func
@@ -90,6 +93,17 @@ def _main(
 def _error_line(exc: BaseException) -> None:
     text = " ".join(str(exc).split())
     typer.echo(f"error: {text}", err=True)
+
+
+_show_warning = warnings.showwarning
+
+
+def _warning_line(message: Warning | str, category: type[Warning], *args: Any, **kw: Any) -> None:
+    """A tolerated defect of an input (:class:`MocapWarning`) as one ``warning: …`` line."""
+    if issubclass(category, MocapWarning):
+        typer.echo(f"warning: {' '.join(str(message).split())}", err=True)
+    else:
+        _show_warning(message, category, *args, **kw)
 
 
 def _stdout_console() -> Any:

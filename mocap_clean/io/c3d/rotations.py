@@ -59,6 +59,41 @@ def _pose_problem(pose: NDArray[np.float64]) -> str:
     return f"not orthonormal, |RᵀR − I| up to {err:.3g}"
 
 
+def _repeated_record(
+    p: Path, mats: NDArray[np.float64], residuals: NDArray[np.float64] | None, labels: list[str]
+) -> None:
+    """Refuse a pose record that repeats the one before it, byte for byte, once.
+
+    A repeated line of the data section shifts every later pose onto the next segment; each is
+    still a rotation, so only the repetition shows it. A segment that always equals the one
+    before it (an alias, a placeholder) is the exporter's, not damage.
+    """
+    n_seg, n_frames = mats.shape[:2]
+    if n_seg < 2 or n_frames == 0:
+        return
+    rec = np.swapaxes(mats, 0, 1).reshape(n_frames * n_seg, 16)  # file order
+    if residuals is not None:
+        rec = np.concatenate((rec, residuals.reshape(-1, 1)), axis=1)
+    same = np.zeros(rec.shape[0], dtype=bool)
+    same[1:] = (rec[1:] == rec[:-1]).all(axis=1)  # NaN (gaps) never compare equal
+    comparable = np.zeros(rec.shape[0], dtype=bool)
+    comparable[1:] = ~np.isnan(rec[1:]).any(axis=1) & ~np.isnan(rec[:-1]).any(axis=1)
+    same = same.reshape(n_frames, n_seg)
+    comparable = comparable.reshape(n_frames, n_seg)
+    alias = (same | ~comparable).all(axis=0)
+    bad = same & ~alias[None, :]
+    if bad.any():
+        f, s = (int(i) for i in np.argwhere(bad)[0])
+        before = labels[s - 1] if s else labels[-1]
+        raise ParseError(
+            f"segment {labels[s]!r}: the pose record repeats the one before it ({before!r}) byte "
+            "for byte, a repeated line of the ROTATION data that puts every later pose on the "
+            "wrong segment",
+            file=p,
+            frame=f,
+        )
+
+
 def _matrices_to_quaternions(
     mats: NDArray[np.float64], valid: NDArray[np.bool_] | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -128,6 +163,7 @@ def _read_rotations(
     if residuals is not None and residuals.shape != (mats.shape[1], n_seg):
         residuals = None  # the block is not where the parameters say; NaN marks the gaps then
     valid, damaged = _pose_status(mats[..., :3, :], None if residuals is None else residuals.T)
+    _repeated_record(p, mats, residuals, labels)
     _damaged_poses(p, mats[..., :3, :], damaged, labels, bad_poses)
     seg_q, seg_ok = _matrices_to_quaternions(mats[..., :3, :3], valid)
     seg_q = Q.make_continuous(np.swapaxes(seg_q, 0, 1), axis=0)  # (F, S, 4)

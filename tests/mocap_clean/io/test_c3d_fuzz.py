@@ -147,6 +147,38 @@ def test_theia_dropped_word_names_segment_and_frame(tmp_path: Path) -> None:
     assert same_up_to_sign(m.quaternions[:100][before], orig.quaternions[:100][before]).all()
 
 
+def test_repeated_pose_record_is_refused(tmp_path: Path) -> None:
+    """A repeated 68-byte line shifts every later pose onto the next segment: all still rotations."""
+    path = make_rotation_c3d(tmp_path / "ok.c3d", synthetic_poses(5, 30), SYN_LABELS)
+    data = path.read_bytes()
+    at = pose_offset(C3DLayout(data), 12, 2)
+    bad = tmp_path / "repeated.c3d"
+    bad.write_bytes(data[: at + 68] + data[at:])
+    with pytest.raises(ParseError) as err:
+        read_c3d(bad, tree=SYN_TREE, bad_poses="gap")
+    assert err.value.frame == 12 and "segment 'arm_4X4'" in str(err.value)
+    assert "repeats the one before it ('shank_4X4')" in str(err.value)
+
+
+def test_segment_equal_to_the_one_before_in_every_frame_is_read(tmp_path: Path) -> None:
+    """An alias segment (always the same pose as the segment before it) is the exporter's."""
+    mats = synthetic_poses(len(SYN_LABELS), 30)
+    mats[4] = mats[3]
+    mats[3:5, 6, :3, :] = np.nan  # a gap in both
+    m = read_quietly(make_rotation_c3d(tmp_path / "alias.c3d", mats, SYN_LABELS), tree=SYN_TREE)
+    assert m.n_frames == 30
+
+
+@pytest.mark.shared_data
+def test_theia_repeated_line_is_refused(tmp_path: Path) -> None:
+    data = shared_file(*THEIA).read_bytes()
+    at = pose_offset(C3DLayout(data), 100, 6)
+    path = tmp_path / "repeated.c3d"
+    path.write_bytes(data[: at + 68] + data[at:])
+    with pytest.raises(ParseError, match="frame 100: segment 'r_shank_4X4': the pose record"):
+        read_c3d(path)
+
+
 # ----------------------------------------------------------------------------- declared sizes
 def with_parameter_blocks(data: bytes, blocks: int) -> bytes:
     b = bytearray(data)
