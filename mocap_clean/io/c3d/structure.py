@@ -16,6 +16,10 @@ from ...errors import MocapWarning, ParseError
 #: The C3D header counts frames in 16 bits; ezc3d silently truncates longer files on write.
 MAX_C3D_FRAMES = 65_535
 
+#: Analog subframes ezc3d may allocate for a file without analog channels (it takes about a
+#: second per 10⁶; real files have at most a few hundred per frame).
+_MAX_ANALOG_SUBFRAMES = 10_000_000
+
 
 def _int16(b: bytes, off: int, big: bool) -> int:
     return struct.unpack_from(">h" if big else "<h", b, off)[0]
@@ -200,20 +204,28 @@ def check_c3d_structure(path: str | os.PathLike[str], data: bytes | None = None)
                 file=p,
             )
     analog_used = pint("ANALOG", "USED") or 0
-    if analog_used:
-        # ezc3d reads ANALOG:RATE / POINT:RATE samples of each channel per frame, not the header's
-        # count: an inconsistent rate would have it read the data misaligned, or allocate without
-        # bound.
-        arate, prate = pfloat("ANALOG", "RATE"), pfloat("POINT", "RATE")
-        if arate is not None and prate is not None and (arate != 0 or nanalog):
-            ok = math.isfinite(arate) and math.isfinite(prate) and prate > 0 and arate >= 0
-            per_frame = arate / prate if ok else math.nan
-            if not math.isfinite(per_frame) or round(per_frame) * analog_used != nanalog:
-                raise ParseError(
-                    f"corrupt C3D: ANALOG:RATE {arate:g} / POINT:RATE {prate:g} × {analog_used} "
-                    f"channels does not give the {nanalog} analog samples per frame of the header",
-                    file=p,
-                )
+    # ezc3d reads ANALOG:RATE / POINT:RATE samples of each channel per frame, not the header's
+    # count, and allocates them even without channels: an inconsistent rate would have it read the
+    # data misaligned, or allocate without bound (a hang).
+    arate, prate = pfloat("ANALOG", "RATE"), pfloat("POINT", "RATE")
+    if arate is not None and prate is not None and (arate != 0 or nanalog):
+        ok = math.isfinite(arate) and math.isfinite(prate) and prate > 0 and arate >= 0
+        per_frame = arate / prate if ok else math.nan
+        rates = f"ANALOG:RATE {arate:g} / POINT:RATE {prate:g}"
+        if analog_used and (
+            not math.isfinite(per_frame) or round(per_frame) * analog_used != nanalog
+        ):
+            raise ParseError(
+                f"corrupt C3D: {rates} × {analog_used} channels does not give the {nanalog} "
+                "analog samples per frame of the header",
+                file=p,
+            )
+        if not analog_used and not (per_frame * max(frames, 1) <= _MAX_ANALOG_SUBFRAMES):
+            raise ParseError(
+                f"corrupt C3D: {rates} asks for {per_frame:g} analog samples per frame "
+                f"(over {frames} frames) with no analog channel",
+                file=p,
+            )
     if nanalog or analog_used:
         # ezc3d dereferences one SCALE and OFFSET per channel without checking (a segfault).
         for name in ("SCALE", "OFFSET"):

@@ -239,6 +239,17 @@ def test_point_frames_beyond_the_data(tmp_path: Path) -> None:
         read_c3d(path)
 
 
+@pytest.mark.parametrize("value", [np.nan, np.inf, 1e9])
+def test_analog_rate_without_channels(tmp_path: Path, value: float) -> None:
+    """ezc3d allocates the analog subframes even with no channel (1e9 Hz made it hang)."""
+    path = tmp_path / "rate.c3d"
+    path.write_bytes(set_parameter(FIXTURE.read_bytes(), "ANALOG", "RATE", value))
+    with pytest.raises(ParseError, match=r"analog samples per frame .* with no analog channel"):
+        read_c3d(path)
+    path.write_bytes(set_parameter(FIXTURE.read_bytes(), "ANALOG", "RATE", 2000.0))
+    assert read_quietly(path).n_frames == 80  # 20 empty subframes per frame: a rate, not damage
+
+
 @pytest.mark.parametrize("value", [np.nan, np.inf, 0.0])
 @pytest.mark.shared_data
 def test_analog_rate_inconsistent(tmp_path: Path, value: float) -> None:
@@ -381,3 +392,26 @@ def test_truncations_everywhere_in_the_parameter_section(
     """Every 7th truncation point up to the data: a ParseError, never anything else."""
     for pos in range(0, fixture_source.layout.data_start + 8, 7):
         assert isinstance(check(fixture_source, fixture_source.data[:pos], tmp_path), ParseError)
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_offline_fuzzer_runs(shared_data: Path) -> None:
+    """The command docs/robustness.md gives, at a small size: counts printed, exit 0."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[3]
+    run = subprocess.run(
+        [sys.executable, "benchmarks/fuzz_readers.py", "--n", "40", "--seed", "3"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    for fmt in ("C3D: 40 inputs", "BVH: 40 inputs"):
+        assert fmt in run.stdout
+    assert run.stdout.count("other exceptions     0") == 2
+    assert run.stdout.count("crashes              0") == 2
+    assert run.stdout.count("hangs                0") == 2
