@@ -140,7 +140,7 @@ def test_inspect_errors(tmp_path: Path) -> None:
     assert "--read-option" in _error_line(bad_opt)
     take = _fixture_files("takes")[0]
     for option, words in (("bvh.foo=1", "'foo' for .bvh files (they take no options)"),
-                          ("c3d.knd=angles", "'knd' for .c3d files (they take kind, tree, orders)")):  # fmt: skip
+                          ("c3d.knd=angles", "'knd' for .c3d files (they take kind, tree, orders, bad_poses)")):  # fmt: skip
         result = invoke("inspect", take, "--read-option", option)
         assert result.exit_code == 2, result.output
         assert words in _error_line(result)

@@ -283,6 +283,45 @@ def test_nan_scale_factor(tmp_path: Path) -> None:
         read_c3d(path)
 
 
+# ----------------------------------------------------------------------------- command line
+def test_cli_damaged_pose_one_error_line_and_gap_option(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from mocap_clean import cli
+
+    data = bytearray(FIXTURE.read_bytes())
+    lay = C3DLayout(bytes(data))
+    struct.pack_into("<f", data, pose_offset(lay, 40, 3), np.inf)  # l_shank, frame 40
+    path = tmp_path / "damaged.c3d"
+    path.write_bytes(bytes(data))
+    runner = CliRunner()
+    result = runner.invoke(cli.app, ["inspect", str(path)])
+    assert result.exit_code == 2 and result.stdout == "" and "Traceback" not in result.output
+    assert result.stderr.splitlines() == [
+        f"error: {path}: frame 40: segment 'l_shank_4X4': the pose is not a rotation matrix (it "
+        "holds Inf); 1 of 1680 poses are damaged; bad_poses='gap' reads them as gaps"
+    ]
+    result = runner.invoke(cli.app, ["inspect", str(path), "--read-option", "c3d.bad_poses=gap"])
+    assert result.exit_code == 0, result.output
+    assert result.stderr.splitlines() == [
+        f"warning: {path}: frame 40: segment 'l_shank_4X4': the pose is not a rotation matrix (it "
+        "holds Inf); 1 of 1680 poses are damaged, read as gaps"
+    ]
+
+
+def test_cli_short_parameter_section_one_warning_line(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from mocap_clean import cli
+
+    path = tmp_path / "short_params.c3d"
+    path.write_bytes(with_parameter_blocks(FIXTURE.read_bytes(), 2))
+    result = CliRunner().invoke(cli.app, ["inspect", str(path)])
+    assert result.exit_code == 0, result.output
+    [line] = result.stderr.splitlines()
+    assert line.startswith(f"warning: {path}: the parameter records run to byte")
+
+
 # ----------------------------------------------------------------------------- fuzzing
 class Source:
     def __init__(self, path: Path) -> None:
