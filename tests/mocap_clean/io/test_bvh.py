@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import FIXTURES, shared_file
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from mocap_clean import MocapError, Motion, ParseError, read_motion, write_motion
@@ -322,6 +324,59 @@ def test_select_frames_write(tmp_path: Path) -> None:
     s = m.select_frames(slice(5, 9))
     write_bvh(s, tmp_path / "slice.bvh")
     assert motion_rows(tmp_path / "slice.bvh") == motion_rows(path)[5:9]
+
+
+@settings(max_examples=40, deadline=None, database=None)
+@given(
+    decimals=st.integers(0, 9),
+    seed=st.integers(0, 2**32 - 1),
+    n_cells=st.integers(1, 12),
+)
+def test_changed_values_keep_any_files_decimals(
+    decimals: int, seed: int, n_cells: int, tmp_path_factory
+) -> None:
+    """A file written with D decimals: edited cells get D decimals and read back within half a
+    unit of the last one; every other line is byte-identical and every other value as read.
+    """
+    d = tmp_path_factory.mktemp("decimals")
+    rng = np.random.default_rng(seed)
+    m = Motion(
+        joint_names=["root", "a", "b"],
+        parents=[-1, 0, 1],
+        quaternions=Q.random((20, 3), seed=rng),
+        frame_time=1 / 60,
+        offsets=np.arange(9.0).reshape(3, 3),
+        rotation_orders=["ZXY", "YXZ", "XYZ"],
+    )
+    src = d / "src.bvh"
+    write_bvh(m, src, precision=decimals, overwrite=True)
+    assert file_decimals(src) == decimals
+    orig = read_bvh(src)
+    fr, jo, new = perturb(orig, n_cells, 10.0, seed=seed)
+    edited = orig.replace_rotations(fr, jo, new)
+    out = d / "out.bvh"
+    write_bvh(edited, out, overwrite=True)
+    back = read_bvh(out)
+    changed = np.zeros(orig.values.shape, dtype=bool)
+    for f, j in zip(fr, jo, strict=True):
+        changed[f, orig.rotation_columns[j]] = True
+    assert_changed_text(out, edited.values, changed, decimals)
+    half = 0.5 * 10.0**-decimals
+    assert np.abs(back.values - edited.values)[changed].max() <= half * (1 + 1e-9)
+    np.testing.assert_array_equal(back.values[~changed], orig.values[~changed])
+    a, b = src.read_bytes().splitlines(), out.read_bytes().splitlines()
+    rows = np.flatnonzero(changed.any(axis=1))
+    first = len(a) - orig.n_frames
+    assert [i for i in range(len(a)) if a[i] != b[i]] == [
+        first + r for r in rows if a[first + r] != b[first + r]
+    ]
+    for r in rows:  # in a changed row, the unchanged numbers keep their text
+        ta, tb = a[first + r].split(), b[first + r].split()
+        assert [t for c, t in enumerate(ta) if not changed[r, c]] == [
+            t for c, t in enumerate(tb) if not changed[r, c]
+        ]
+    angle = np.degrees(Q.angle(back.quaternions[fr, jo], new))
+    assert angle.max() < 1.5 * 10.0**-decimals + 1e-9
 
 
 def test_fresh_motion_written(tmp_path: Path) -> None:
