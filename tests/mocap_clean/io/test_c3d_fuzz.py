@@ -15,6 +15,7 @@ import warnings
 from datetime import timedelta
 from pathlib import Path
 
+import ezc3d
 import numpy as np
 import pytest
 from conftest import FIXTURES, shared_file
@@ -195,6 +196,9 @@ def check_short_parameter_section(src: Path, tmp_path: Path) -> None:
     with pytest.warns(MocapWarning, match=f"past the {declared - 1} parameter blocks"):
         m = read_c3d(path)
     orig = read_quietly(src)
+    # ezc3d reads it too, the same poses
+    theirs = ezc3d.c3d(str(path))["data"]["rotations"]
+    np.testing.assert_array_equal(theirs, ezc3d.c3d(str(src))["data"]["rotations"])
     assert m.joint_names == orig.joint_names and m.n_frames == orig.n_frames
     np.testing.assert_array_equal(m.valid, orig.valid)
     np.testing.assert_array_equal(m.quaternions, orig.quaternions)
