@@ -41,7 +41,7 @@ from .cleanup import NOVEL_MODES, clean
 from .engines import Engine, make_engine, run_tasks
 from .errors import ConfigError, MocapError, one_line
 from .io import normalise_read_options, read_motion, write_motion
-from .io.atomic import check_not_input
+from .io.atomic import check_not_input, check_writable_folder
 from .io.discovery import InputFile, discover_inputs
 from .io.hashing import file_sha256
 from .models import ModelSet
@@ -487,8 +487,7 @@ def clean_batch(
     workers = int(workers)
     out_dir = Path(out_dir)
     model_path = Path(model_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise MocapError("output folder is a file", file=out_dir)
+    check_writable_folder(out_dir)
 
     models = ModelSet.load(model_path)
     model_hash = models.config_hash()

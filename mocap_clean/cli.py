@@ -28,6 +28,7 @@ from . import __version__
 from .engines import Engine
 from .errors import ConfigError, MocapError
 from .io import READERS, normalise_read_options, read_motion
+from .io.atomic import check_writable_folder
 
 # The commands import the modules they run (batch, pipeline, reports) and rich inside their
 # bodies: those pull in pandas, pyarrow and the estimators' kernels, which `--help` never needs.
@@ -460,6 +461,7 @@ def report(
     tables = read_reports(out_dir)
     written: list[Path] = []
     if plots is not None:
+        check_writable_folder(plots, what="plots folder")
         try:
             import matplotlib  # noqa: F401
         except ImportError:
@@ -574,6 +576,9 @@ def experiment(
         raise ConfigError(
             f"Unknown experiment {name!r}; expected one of {', '.join(EXPERIMENTS)} or 'all'."
         )
+    check_writable_folder(out)
+    if figures is not None:
+        check_writable_folder(figures, what="figures folder")
     bar = Progress(
         TextColumn("[bold]experiment"),
         BarColumn(),

@@ -56,7 +56,7 @@ from .batch import ENGINES, BatchResult, clean_batch
 from .cleanup import NOVEL_MODES
 from .errors import ConfigError, ModelError
 from .io import READERS, normalise_read_options, read_motion
-from .io.atomic import check_not_input
+from .io.atomic import check_not_input, check_writable_folder
 from .io.discovery import InputFile, discover_inputs
 from .io.hashing import file_sha256
 from .models import MANIFEST_NAME, METHODS, ModelSet, build_map, canonical_method
@@ -307,6 +307,7 @@ def train_model(
     labels = [f.label for f in files]
     if target.exists() and not target.is_dir():
         raise ModelError("model path exists and is not a folder", file=target)
+    check_writable_folder(target, what="model folder", beside=True)
     if dry_run:
         return TrainResult(target, None, "planned", labels, time.perf_counter() - t0)
 
@@ -627,6 +628,17 @@ class PipelineResult:
         }
 
 
+def _check_output_folders(pipe: Pipeline) -> None:
+    """Every folder the pipeline will write, checked before the first step works."""
+    if pipe.train is not None:
+        check_writable_folder(pipe.train.model, what="model folder", beside=True)
+    if pipe.clean is not None:
+        check_writable_folder(pipe.clean.out)
+        if pipe.report is not None and pipe.report.plots:
+            plots_dir = pipe.report.plots_dir or (pipe.clean.out / "plots")
+            check_writable_folder(plots_dir, what="plots folder")
+
+
 def run_pipeline(
     path: str | os.PathLike[str],
     *,
@@ -666,6 +678,7 @@ def run_pipeline(
         For a bad pipeline file or a bad input, before the step that needs it does any work.
     """
     pipe = load_pipeline(path)
+    _check_output_folders(pipe)
     result = PipelineResult(pipeline=pipe)
     say = log or (lambda line: None)
     if pipe.train is not None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import MocapError
 
-__all__ = ["atomic_path", "check_not_input", "folder_mode"]
+__all__ = ["atomic_path", "check_not_input", "check_writable_folder", "folder_mode"]
 
 
 def check_not_input(
@@ -29,6 +29,39 @@ def check_not_input(
                 same = os.path.samefile(p, out)
         if same:
             raise MocapError(f"refusing to write over the input file {p}", file=output)
+
+
+def check_writable_folder(
+    folder: str | os.PathLike[str], *, what: str = "output folder", beside: bool = False
+) -> Path:
+    """Raise :class:`MocapError` unless ``folder`` is, or can be created as, a writable folder.
+
+    Called before any work, so that a long step does not end in a permission error. The nearest
+    existing ancestor must be a folder, and the folder (or that ancestor, when the folder is still
+    to be created) must take a new file: probed with an unnamed temporary file (nothing is left
+    behind), which sees read-only mounts, permissions and quotas alike. ``beside``: the folder is
+    written beside itself and renamed into place (a model folder), so its parent must take files.
+    """
+    target = Path(folder)
+    probe = target.parent if beside else target
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        if probe == target:
+            raise MocapError(f"{what} is a file, not a folder", file=target)
+        raise MocapError(f"cannot create the {what}: {probe} is a file, not a folder", file=target)
+    reason = None
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+    if reason is not None:
+        where = "" if probe == target else f" in {probe}"
+        raise MocapError(f"cannot write the {what}{where}: {reason.lower()}", file=target)
+    return target
 
 
 def _umask() -> int:
