@@ -41,10 +41,12 @@ from .cleanup import NOVEL_MODES, clean
 from .engines import Engine, make_engine, run_tasks
 from .errors import ConfigError, MocapError, one_line
 from .io import normalise_read_options, read_motion, write_motion
+from .io.aliases import check_aliases
 from .io.atomic import check_not_input, check_writable_folder
 from .io.discovery import InputFile, discover_inputs
 from .io.hashing import file_sha256
 from .models import ModelSet
+from .motion import FrameRange
 from .progress import FileProgress
 from .reports import (
     FRAMES_COLUMNS,
@@ -97,6 +99,12 @@ class BatchResult:
         The cleaned files written.
     novel : {"report", "correct"}
         What the batch did with novel cells (:func:`mocap_clean.cleanup.clean`).
+    bad_input : int
+        Files that failed for their own content (unreadable, another skeleton), not a bug or a
+        worker that died.
+    replaced : list of str
+        The cleaned files (relative to ``out_dir``) an earlier run made with another model or
+        settings, replaced with the reports under ``overwrite=True``.
     """
 
     out_dir: Path
@@ -107,6 +115,8 @@ class BatchResult:
     seconds: float = 0.0
     written: list[Path] = field(default_factory=list)
     novel: str = "report"
+    bad_input: int = 0
+    replaced: list[str] = field(default_factory=list)
 
     def count(self, status: str) -> int:
         """Number of files with the given manifest status."""
@@ -163,8 +173,18 @@ class BatchResult:
         return self._cells(lambda f: f["one_sided"])
 
     @property
+    def all_bad_input(self) -> bool:
+        """Every file failed for its own content: the input is bad, nothing was cleaned."""
+        n = len(self.manifest)
+        return bool(n) and self.n_failed == n and self.bad_input == n
+
+    @property
     def exit_code(self) -> int:
-        """0 when every file was cleaned (or skipped) with no unresolved frame, else 1."""
+        """0 when every file was cleaned (or skipped) with no unresolved frame; 2 when every file
+        failed for its content (bad input, as for one file read by ``inspect``); else 1 when
+        some files failed or some cells stayed unresolved."""
+        if self.all_bad_input:
+            return 2
         return 1 if (self.n_failed or self.n_unresolved) else 0
 
     @property
@@ -191,6 +211,7 @@ class BatchResult:
             "novel_corrected_cells": self.n_novel_corrected,
             "glitch_corrected_cells": self.n_glitches_corrected,
             "one_sided_cells": self.n_one_sided,
+            "replaced": list(self.replaced),
             "seconds": round(self.seconds, 3),
             "exit_code": self.exit_code,
             "manifest": rows.to_dict(orient="records"),
@@ -204,11 +225,13 @@ def config_hash(
     joints: Sequence[str] | None,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
     novel: str = "report",
+    frames: FrameRange | None = None,
+    aliases: Mapping[str, str] | None = None,
 ) -> str:
     """The hash that decides whether an earlier output is still up to date.
 
     It covers the model (``ModelSet.config_hash()``), the cleaning options (``halvings``,
-    ``joints``, ``novel``) and the reader options; the tool version is recorded beside it in the
+    ``joints``, ``novel``, the frame range and the joint aliases) and the reader options; the tool version is recorded beside it in the
     manifest but does not invalidate outputs.
     """
     payload = {
@@ -219,6 +242,11 @@ def config_hash(
     }
     if read_options:
         payload["read"] = {k: dict(v) for k, v in sorted(read_options.items())}
+    # Only when set: outputs cleaned without them keep their hash.
+    if frames is not None:
+        payload["frames"] = frames.record()
+    if aliases:
+        payload["aliases"] = dict(sorted(aliases.items()))
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -242,6 +270,8 @@ class _Task:
     config_hash: str
     read_options: tuple[tuple[str, Any], ...]
     overwrite: bool
+    frames: FrameRange | None = None
+    aliases: tuple[tuple[str, str], ...] = ()
 
 
 _WORKER_LOCK = threading.Lock()
@@ -330,15 +360,20 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
             joints=joints,
             file=task.label,
             novel=task.novel,
+            frames=task.frames,
+            aliases=dict(task.aliases) or None,
         )
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
         output.parent.mkdir(parents=True, exist_ok=True)
         write_motion(result.motion, output, overwrite=task.overwrite)
     except MocapError as exc:
-        return _failed(task, _file_error(exc, task), time.perf_counter() - t0)
+        return {
+            **_failed(task, _file_error(exc, task), time.perf_counter() - t0),
+            "bad_input": True,
+        }
     except ValueError as exc:  # rigidmap and numpy report bad data as ValueError
-        return _failed(task, one_line(exc), time.perf_counter() - t0)
+        return {**_failed(task, one_line(exc), time.perf_counter() - t0), "bad_input": True}
     except Exception as exc:  # a bug: the file fails, the traceback is shown by the parent
         error = f"internal error: {type(exc).__name__}: {one_line(exc)}"
         return {
@@ -432,6 +467,8 @@ def clean_batch(
     recursive: bool = True,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
     max_tasks_per_child: int = 100,
+    frames: FrameRange | None = None,
+    aliases: Mapping[str, str] | None = None,
 ) -> BatchResult:
     """Clean every motion file of ``inputs`` with the model set in ``model_dir``.
 
@@ -470,6 +507,12 @@ def clean_batch(
         Reader keyword arguments per input suffix, e.g. ``{".c3d": {"kind": "angles"}}``.
     max_tasks_per_child : int
         Files a pool worker cleans before it is replaced by a fresh process.
+    frames : FrameRange, optional
+        Test and correct only this range of each file's frames; the cleaned files keep every
+        frame (:func:`mocap_clean.cleanup.clean`). Part of the configuration hash.
+    aliases : mapping of str to str, optional
+        Take joint name → model joint name (:meth:`mocap_clean.ModelSet.check`). Part of the
+        configuration hash.
 
     Returns
     -------
@@ -494,8 +537,15 @@ def clean_batch(
     if joints is not None:
         joints = _check_joints(joints, models, model_path)
     options = normalise_read_options(read_options)
+    aliases = check_aliases((aliases or {}).items())
     chash = config_hash(
-        model_hash, halvings=halvings, joints=joints, read_options=options, novel=novel
+        model_hash,
+        halvings=halvings,
+        joints=joints,
+        read_options=options,
+        novel=novel,
+        frames=frames,
+        aliases=aliases,
     )
 
     files = discover_inputs(inputs, recursive=recursive, exclude=[out_dir, model_path])
@@ -516,8 +566,12 @@ def clean_batch(
         config_hash=chash,
         read_options=(),
         overwrite=True,
+        frames=frames,
+        aliases=tuple(sorted(aliases.items())),
     )
-    plan = _plan(files, outputs, template, options, _read_previous(out_dir), force, overwrite)
+    previous = _read_previous(out_dir)
+    replaced = _other_configuration(previous, chash, out_dir, overwrite)
+    plan = _plan(files, outputs, template, options, previous, force, overwrite)
     if dry_run:
         plan.rows.update({t.index: _manifest_row(t, STATUS_PLANNED, None, 0.0) for t in plan.tasks})
 
@@ -549,7 +603,45 @@ def clean_batch(
         seconds=time.perf_counter() - t_start,
         written=sorted(parts.written),
         novel=novel,
+        bad_input=len(parts.bad_input),
+        replaced=replaced,
     )
+
+
+def _other_configuration(
+    previous: pd.DataFrame | None, chash: str, out_dir: Path, overwrite: bool
+) -> list[str]:
+    """The earlier outputs in ``out_dir`` made with another model or settings (by the manifest's
+    configuration hash), which this run would replace with its files and reports.
+
+    A run with the same configuration replaces nothing of another kind (what it redoes comes out
+    as the earlier run would make it now), so it needs no ``overwrite``.
+
+    Raises
+    ------
+    MocapError
+        When there are such outputs and ``overwrite`` is False.
+    """
+    if previous is None or not len(previous):
+        return []
+    other = previous[previous["config_hash"].astype(str) != chash]
+    if not len(other):
+        return []
+    on_disk = [
+        str(o) for o in other["output"] if isinstance(o, str) and o and (out_dir / o).exists()
+    ]
+    if not overwrite:
+        what = _plural_files(len(on_disk)) + " and the reports" if on_disk else "the reports"
+        raise MocapError(
+            f"holds {what} of an earlier clean with another model or settings; "
+            "pass --overwrite (overwrite=True) to replace them, or choose another output folder",
+            file=out_dir,
+        )
+    return on_disk
+
+
+def _plural_files(n: int) -> str:
+    return f"{n} cleaned file" if n == 1 else f"{n} cleaned files"
 
 
 def _check_options(
@@ -599,6 +691,7 @@ class _Collected:
     frames: dict[int, pd.DataFrame] = field(default_factory=dict)
     coverage: dict[str, dict[str, float]] = field(default_factory=dict)  # file -> joint -> value
     written: list[Path] = field(default_factory=list)
+    bad_input: set[int] = field(default_factory=set)  # files that failed for their content
 
 
 def _plan(
@@ -681,6 +774,8 @@ def _run_plan(
         plan.rows[i] = result["row"]
         if plan.rows[i]["status"] == STATUS_FAILED and i in plan.owned:
             plan.rows[i]["output"] = plan.files[i].relative  # the earlier output, still there
+        if result.get("bad_input"):
+            parts.bad_input.add(i)
         if result.get("frames") is not None:
             parts.frames[i] = result["frames"]
             parts.coverage[plan.files[i].label] = dict(result.get("coverage") or {})

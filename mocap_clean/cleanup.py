@@ -34,7 +34,7 @@ from rigidmap.temporal import (
 )
 
 from .models import ModelSet
-from .motion import Motion, mirror_pairs
+from .motion import FrameRange, Motion, mirror_pairs
 
 __all__ = ["FRAMES_DTYPES", "NOVEL_MODES", "CleanResult", "clean", "node_coverage"]
 
@@ -132,6 +132,7 @@ def clean(
     novel: str = "report",
     rule: TemporalRule = TemporalRule(),
     correct_novel: bool | None = None,
+    frames: FrameRange | slice | None = None,
 ) -> CleanResult:
     """Test every frame of every modelled joint and correct the invalid ones.
 
@@ -182,6 +183,10 @@ def clean(
         The temporal rule's values.
     correct_novel : bool, optional
         Deprecated: ``correct_novel=True`` is ``novel="correct"``.
+    frames : FrameRange or slice, optional
+        Test and correct only these frames (a contiguous range; its edges are the take's edges
+        for the temporal rule). The cleaned motion keeps every frame, changed only inside the
+        range; the table holds the range's rows, numbered as the file's frames.
 
     Returns
     -------
@@ -195,6 +200,26 @@ def clean(
     ValueError
         For a ``novel`` mode not in :data:`NOVEL_MODES`.
     """
+    if frames is not None:
+        span = frames.indices(motion) if isinstance(frames, FrameRange) else frames
+        start, stop, step = span.indices(motion.n_frames)
+        if step != 1 or stop <= start:
+            raise ValueError(f"Expected a range of frames with step 1, got {span}.")
+        if (start, stop) != (0, motion.n_frames):
+            part = clean(
+                motion.select_frames(slice(start, stop)),
+                models,
+                halvings=halvings,
+                joints=joints,
+                file=_label(motion, file),
+                coverage=coverage,
+                aliases=aliases,
+                temporal=temporal,
+                novel=novel,
+                rule=rule,
+                correct_novel=correct_novel,
+            )
+            return _in_take(motion, part, start)
     correct_novel = _correct_novel(novel, correct_novel)
     names = models.check(motion, joints, aliases=aliases)
     columns = models.joint_indices(motion, names, aliases=aliases)
@@ -285,6 +310,16 @@ def clean(
         "correct_novel": correct_novel,
     }
     return CleanResult(motion=cleaned, frames=table, coverage=cov, temporal=record)
+
+
+def _in_take(motion: Motion, part: CleanResult, start: int) -> CleanResult:
+    """The result of cleaning frames ``start:`` of ``motion`` as a result on the whole take."""
+    before = motion.changed[start : start + part.motion.n_frames]
+    rows, cols = np.nonzero(part.motion.changed & ~before)
+    cleaned = motion.replace_rotations(rows + start, cols, part.motion.quaternions[rows, cols])
+    table = part.frames.copy()
+    table["frame"] = table["frame"].to_numpy() + np.int64(start)
+    return CleanResult(motion=cleaned, frames=table, coverage=part.coverage, temporal=part.temporal)
 
 
 def _correct_novel(novel: str, correct_novel: bool | None) -> bool:

@@ -28,7 +28,9 @@ from . import __version__
 from .engines import Engine
 from .errors import ConfigError, MocapError
 from .io import READERS, normalise_read_options, read_motion
+from .io.aliases import check_aliases, parse_alias, read_aliases
 from .io.atomic import check_writable_folder
+from .motion import FrameRange
 
 # The commands import the modules they run (batch, pipeline, reports) and rich inside their
 # bodies: those pull in pandas, pyarrow and the estimators' kernels, which `--help` never needs.
@@ -146,6 +148,24 @@ def _parse_value(text: str) -> Any:
     return text
 
 
+def _frame_range(frames: str | None, time: str | None) -> FrameRange | None:
+    """``--frames`` or ``--time`` as a :class:`~mocap_clean.motion.FrameRange` (None: all)."""
+    if frames is not None and time is not None:
+        raise ConfigError("give --frames or --time, not both")
+    if frames is not None:
+        return FrameRange.parse(frames, "frames")
+    if time is not None:
+        return FrameRange.parse(time, "seconds")
+    return None
+
+
+def _aliases(items: Sequence[str] | None, table: Path | None) -> dict[str, str] | None:
+    """``--aliases FILE`` then ``--alias TAKE=MODEL`` (the options win over the file)."""
+    merged = read_aliases(table) if table is not None else {}
+    merged.update(check_aliases(parse_alias(item) for item in items or ()))
+    return merged or None
+
+
 def _read_options(items: Sequence[str] | None, *, typed: bool = True) -> dict[str, dict[str, Any]]:
     """``--read-option c3d.kind=angles`` → ``{".c3d": {"kind": "angles"}}`` (``""`` key untyped)."""
     out: dict[str, dict[str, Any]] = {}
@@ -211,6 +231,25 @@ DryRunFlag = Annotated[
 ForceFlag = Annotated[
     bool, typer.Option("--force", help="Redo the work even when its outputs are up to date.")
 ]
+FramesOption = Annotated[
+    str | None,
+    typer.Option(
+        "--frames",
+        metavar="START:STOP",
+        help="Only these frames: the file's frame numbers from 0, half-open like a Python slice "
+        "(100:900 is frames 100 to 899; 100: and :900 leave an end open; a STOP past the end "
+        "means the end). Written files keep every frame.",
+    ),
+]
+TimeOption = Annotated[
+    str | None,
+    typer.Option(
+        "--time",
+        metavar="START:STOP",
+        help="Only these seconds from the first frame, half-open (2.5:10 is the frames at "
+        "2.5 s <= t < 10 s). Not with --frames.",
+    ),
+]
 NovelOption = Annotated[
     Novel,
     typer.Option(
@@ -227,14 +266,30 @@ def inspect(
     file: Annotated[Path, typer.Argument(help="A motion file (.bvh .c3d .csv .parquet .mot).")],
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
+    frames: FramesOption = None,
+    time: TimeOption = None,
 ) -> None:
-    """Describe a motion file: skeleton, frames, frame rate, gaps."""
+    """Describe a motion file: skeleton, frames, frame rate, gaps.
+
+    Gaps are cells (frame, joint) without data, counted over every joint and, as `report`
+    counts them with a model of the default joints, over the joints that are not roots.
+    """
+    span = _frame_range(frames, time)
     options = _read_options(read_option, typed=False)
     merged = {**options.get("", {}), **options.get(file.suffix.lower(), {})}
     motion = read_motion(file, **merged)
+    n_file = motion.n_frames
+    if span is not None:
+        part = span.indices(motion)
+        motion = motion.select_frames(part)
     info = motion.summary()
     parents = [int(p) for p in motion.parents]
     gaps = (~motion.valid).sum(axis=0)
+    non_root = [i for i, p in enumerate(parents) if p >= 0]
+    info["gaps_non_root"] = int(gaps[non_root].sum())
+    if span is not None:
+        info["range"] = f"{part.start}:{part.stop}"
+        info["file_frames"] = n_file
     joints = [
         {
             "name": name,
@@ -253,8 +308,12 @@ def inspect(
 
     console = _stdout_console()
     head = Table(title=str(file), show_header=False)
-    for key in ("format", "frames", "joints", "frame_rate", "duration_s", "gaps"):
+    for key in ("format", "frames", "joints", "frame_rate", "duration_s"):
         head.add_row(key, str(info[key]))
+    if span is not None:
+        head.add_row("range", f"frames {info['range']} of {n_file} (half-open, from 0)")
+    head.add_row("gaps, all joints", str(info["gaps"]))
+    head.add_row(f"gaps, {len(non_root)} non-root joints", str(info["gaps_non_root"]))
     console.print(head)
     table = Table(title="joints")
     for col in ("joint", "parent", "rotation order", "gaps"):
@@ -280,6 +339,14 @@ def train(
     exclude: Annotated[
         list[str] | None, typer.Option(help="Joints not to model (repeat or comma-separate).")
     ] = None,
+    include_root: Annotated[
+        bool,
+        typer.Option(
+            "--include-root",
+            help="Model the root joints too (their orientation in the room); needed for angle "
+            "files such as Plug-in-Gait, where every joint angle is a root.",
+        ),
+    ] = False,
     nodes: Annotated[int | None, typer.Option(help="Map nodes per joint (n_nodes).")] = None,
     epochs: Annotated[int | None, typer.Option(help="Most training epochs (max_epochs).")] = None,
     layout: Annotated[str | None, typer.Option(help="Node layout on S³ (e.g. superfib).")] = None,
@@ -294,8 +361,11 @@ def train(
     dry_run: DryRunFlag = False,
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
+    frames: FramesOption = None,
+    time: TimeOption = None,
 ) -> None:
-    """Train one Rigid Map per joint on recordings known to be good."""
+    """Train one Rigid Map per joint on recordings known to be good (--frames/--time: on the
+    good part of each take only)."""
     from .pipeline import train_model
 
     params: dict[str, Any] = {}
@@ -310,6 +380,7 @@ def train(
         out,
         joints=_split(joints),
         exclude=_split(exclude) or (),
+        exclude_root=not include_root,
         method=method.value,
         max_patterns=max_patterns,
         seed=seed,
@@ -318,6 +389,7 @@ def train(
         overwrite=overwrite,
         dry_run=dry_run,
         read_options=_read_options(read_option),
+        frames=_frame_range(frames, time),
     )
     if json_out:
         _print_json(result.to_dict())
@@ -362,8 +434,31 @@ def clean(
     dry_run: DryRunFlag = False,
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
+    frames: FramesOption = None,
+    time: TimeOption = None,
+    alias: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--alias",
+            metavar="TAKE=MODEL",
+            help="The take calls a model joint by another name, e.g. "
+            "LeftHandIndex1=LeftFingerBase (repeatable).",
+        ),
+    ] = None,
+    aliases: Annotated[
+        Path | None,
+        typer.Option(
+            "--aliases",
+            metavar="FILE",
+            help='A table of aliases: CSV rows TAKE,MODEL or TOML lines TAKE = "MODEL".',
+        ),
+    ] = None,
 ) -> None:
-    """Clean files with a trained model; write the cleaned files and parquet reports to --out."""
+    """Clean files with a trained model; write the cleaned files and parquet reports to --out.
+
+    With --frames/--time only that range of each file is tested and corrected; the cleaned files
+    keep every frame. A second clean into the same --out with another model or settings needs
+    --overwrite; the same model and settings again only redo the files whose input changed."""
     from .batch import clean_batch
 
     result = clean_batch(
@@ -380,14 +475,23 @@ def clean(
         joints=_split(joints),
         novel=novel.value,
         read_options=_read_options(read_option),
+        frames=_frame_range(frames, time),
+        aliases=_aliases(alias, aliases),
     )
-    for file, error in result.failures:
-        typer.echo(f"failed: {file}: {error}", err=True)
+    _print_failures(result)
     if json_out:
         _print_json(result.to_dict())
-    else:
+    elif not result.all_bad_input:
         _print_batch(result, _stdout_console())
     raise typer.Exit(result.exit_code)
+
+
+def _print_failures(result: Any) -> None:
+    """One line per failed file on stderr: ``error:`` when every file failed for its content
+    (exit 2, like one bad file under ``inspect``), else ``failed:`` (exit 1, the batch went on)."""
+    word = "error" if result.all_bad_input else "failed"
+    for file, error in result.failures:
+        typer.echo(f"{word}: {file}: {error}", err=True)
 
 
 def _print_batch(result: Any, console: Any) -> None:
@@ -403,6 +507,11 @@ def _print_batch(result: Any, console: Any) -> None:
         f"{info['failed']} failed; {info['corrected_cells']} cells corrected, "
         f"{info['unresolved_cells']} unresolved ({result.seconds:.1f} s)"
     )
+    if result.replaced:
+        console.print(
+            f"replaced {_plural(len(result.replaced), 'cleaned file')} and the reports of an "
+            "earlier clean with another model or settings (--overwrite)"
+        )
     console.print(f"reports in {result.out_dir} (mocap-clean report {result.out_dir})")
     console.print(_outcome_line(result), markup=False, highlight=False)
 
@@ -523,8 +632,7 @@ def run(
         log=lambda line: err.print(line, markup=False, highlight=False),
     )
     if result.clean is not None:
-        for file, error in result.clean.failures:
-            typer.echo(f"failed: {file}: {error}", err=True)
+        _print_failures(result.clean)
     if json_out:
         _print_json(result.to_dict())
     raise typer.Exit(result.exit_code)

@@ -130,24 +130,44 @@ def _skeleton_differences(
     """Describe how skeleton (names, parents) differs from the reference one; empty when equal.
 
     Joint order does not matter: joints are matched by name and compared by their parent's name.
+    A few differences are listed by name; many (another skeleton altogether) are counted, as
+    ``26 of 31 joints differ (21 missing, 5 with another parent; 1 extra)``, with a few examples.
     """
     missing = [n for n in ref_names if n not in set(names)]
     extra = [n for n in names if n not in set(ref_names)]
+    mine = _parent_names(names, parents)
+    theirs = _parent_names(ref_names, ref_parents)
+    moved = [n for n in ref_names if n in mine and mine[n] != theirs[n]]
+    if len(missing) + len(extra) + len(moved) > _LISTED_DIFFERENCES:
+        counts = [f"{len(missing)} missing"] if missing else []
+        if moved:
+            counts.append(f"{len(moved)} with another parent")
+        text = (
+            f"{len(missing) + len(moved)} of {len(ref_names)} joints differ ({', '.join(counts)}"
+            + (f"; {len(extra)} extra" if extra else "")
+            + ")"
+        )
+        examples = (missing or moved)[:3]
+        return [text + f", e.g. {', '.join(examples)}" if examples else text]
     parts = []
     if missing:
         parts.append("missing " + ", ".join(missing))
     if extra:
         parts.append("extra " + ", ".join(extra))
-    mine = _parent_names(names, parents)
-    theirs = _parent_names(ref_names, ref_parents)
-    moved = [
-        f"{n} (parent {mine[n]!r}, expected {theirs[n]!r})"
-        for n in ref_names
-        if n in mine and mine[n] != theirs[n]
-    ]
     if moved:
-        parts.append("different parents " + ", ".join(moved))
+        parts.append(
+            "different parents "
+            + ", ".join(f"{n} (parent {mine[n]!r}, expected {theirs[n]!r})" for n in moved)
+        )
+    if missing and len(missing) == len(extra):
+        # Most often the same joints under other names: say how to map them.
+        hint = " ".join(f"--alias {e}={m}" for e, m in zip(extra, missing, strict=True))
+        parts[-1] += f" (the same joints under other names? {hint})"
     return parts
+
+
+#: Above this many differing joints a skeleton mismatch is counted rather than listed.
+_LISTED_DIFFERENCES = 6
 
 
 def _cleanup_rule() -> dict[str, Any]:
@@ -205,8 +225,9 @@ def _chosen_joints(first: Motion, joints: Sequence[str] | None, exclude_root: bo
         chosen.sort(key=names.index)
     if not chosen:
         raise MocapError(
-            "no joints to model: every joint is a root (parent -1) and exclude_root is set; "
-            "pass exclude_root=False or name the joints (angle files such as Plug-in-Gait "
+            "no joints to model: every joint is a root (parent -1) and roots are left out; "
+            "pass --include-root (exclude_root = false in a pipeline, exclude_root=False in "
+            "Python) or name the joints (angle files such as Plug-in-Gait "
             "store each joint angle as its own root)",
             file=first.path,
         )
@@ -508,8 +529,13 @@ class ModelSet:
         names, parents = self.skeleton
         diff = _skeleton_differences(self._renamed(motion, aliases), motion.parents, names, parents)
         if diff:
+            model = f" {self.directory}" if self.directory is not None else ""
+            if len(diff) == 1 and " joints differ " in diff[0]:
+                raise SkeletonMismatchError(
+                    f"the model{model} is for another skeleton: {diff[0]}", file=motion.path
+                )
             raise SkeletonMismatchError(
-                "skeleton does not match the model: " + "; ".join(diff), file=motion.path
+                f"skeleton does not match the model{model}: " + "; ".join(diff), file=motion.path
             )
         if joints is None:
             return self.joint_names

@@ -21,9 +21,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from rigidmap import quaternion as Q
 
-from .errors import MocapError, SkeletonMismatchError
+from .errors import ConfigError, MocapError, SkeletonMismatchError
 
-__all__ = ["Motion", "mirror_pairs"]
+__all__ = ["FrameRange", "Motion", "mirror_pairs"]
 
 
 @dataclass(eq=False)
@@ -294,6 +294,93 @@ class Motion:
             "joint_names": list(self.joint_names),
             "rotation_orders": list(self.rotation_orders),
         }
+
+
+@dataclass(frozen=True)
+class FrameRange:
+    """A range of a take's frames, half-open like a Python slice: ``start`` ≤ frame < ``stop``.
+
+    In ``"frames"``, the numbers are the file's frame numbers counted from 0 (the ``frame`` column
+    of the reports); in ``"seconds"``, times from the first frame (frame ``i`` is at
+    ``i * frame_time``), and the range holds the frames whose time lies in ``[start, stop)``.
+    ``None`` is the take's start or end; a ``stop`` past the end means the end.
+
+    ``FrameRange.parse("100:900")`` is frames 100 to 899; ``FrameRange.parse("2.5:10", "seconds")``
+    the frames from 2.5 s up to, not including, 10 s.
+    """
+
+    start: float | None = None
+    stop: float | None = None
+    unit: str = "frames"
+
+    def __post_init__(self) -> None:
+        if self.unit not in ("frames", "seconds"):
+            raise ConfigError(f"a frame range is in frames or seconds, got {self.unit!r}")
+        for end in (self.start, self.stop):
+            if end is not None and (not np.isfinite(end) or end < 0):
+                raise ConfigError(f"a frame range needs ends of 0 or more, got {self.text()!r}")
+            if end is not None and self.unit == "frames" and end != int(end):
+                raise ConfigError(f"frame numbers are whole numbers, got {end:g}")
+        if self.start is not None and self.stop is not None and self.stop <= self.start:
+            raise ConfigError(f"empty range {self.text()!r}: its end must come after its start")
+
+    @classmethod
+    def parse(cls, text: str, unit: str = "frames") -> FrameRange:
+        """``"START:STOP"`` (either end may be left out: ``"100:"``, ``":900"``)."""
+        first, sep, second = str(text).partition(":")
+        option = "--frames" if unit == "frames" else "--time"
+        if not sep or ":" in second:
+            raise ConfigError(f"{option} expects START:STOP (e.g. 100:900 or 100:), got {text!r}")
+        try:
+            ends = [None if not v.strip() else float(v) for v in (first, second)]
+        except ValueError:
+            raise ConfigError(f"{option} expects numbers START:STOP, got {text!r}") from None
+        return cls(ends[0], ends[1], unit)
+
+    def text(self) -> str:
+        """The range as written on the command line (``"100:900"``, ``"2.5:10 s"``)."""
+
+        def end(v: float | None) -> str:
+            return "" if v is None else (f"{int(v)}" if self.unit == "frames" else f"{v:g}")
+
+        return f"{end(self.start)}:{end(self.stop)}" + (" s" if self.unit == "seconds" else "")
+
+    def indices(self, motion: Motion) -> slice:
+        """The range as a slice of ``motion``'s frames.
+
+        Raises
+        ------
+        MocapError
+            When the range holds no frame of ``motion`` (it starts past the end), or it is in
+            seconds and the take has no frame rate.
+        """
+        n = motion.n_frames
+        if self.unit == "frames":
+            lo = 0 if self.start is None else int(self.start)
+            hi = n if self.stop is None else min(int(self.stop), n)
+        else:
+            dt = float(motion.frame_time)
+            if not (np.isfinite(dt) and dt > 0):
+                raise MocapError(
+                    f"--time {self.text()}: the take has no frame rate; use --frames",
+                    file=motion.path,
+                )
+            # A frame whose time equals an end within rounding counts as at that end.
+            eps = 1e-9
+            lo = 0 if self.start is None else int(np.ceil(self.start / dt - eps))
+            hi = n if self.stop is None else min(int(np.ceil(self.stop / dt - eps)), n)
+        if lo >= hi:
+            length = f"{n} frames" + (
+                "" if self.unit == "frames" else f", {n * float(motion.frame_time):g} s"
+            )
+            raise MocapError(
+                f"range {self.text()} holds no frame of this take ({length})", file=motion.path
+            )
+        return slice(lo, hi)
+
+    def record(self) -> str:
+        """The range for manifests and configuration hashes."""
+        return self.text()
 
 
 _LR = {"l": "r", "r": "l", "L": "R", "R": "L"}

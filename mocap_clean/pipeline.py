@@ -12,7 +12,9 @@ pipeline does at least one of train and clean)::
     method = "local"                # "local" (the local boundary, the default) or "paper"
     joints = []                     # joints to model (default: all but the root)
     exclude = []                    # joints not to model
-    exclude_root = true
+    exclude_root = true             # false: model the roots too (Plug-in-Gait angle files)
+    frames = "100:900"              # train on these frames of each file only (half-open, 0-based)
+    time = "2.5:10"                 # or these seconds (frames with 2.5 <= t < 10); not both
     max_patterns = 20000
     seed = 0
     jobs = 0                        # joints trained at once (0: one per CPU)
@@ -32,6 +34,10 @@ pipeline does at least one of train and clean)::
     joints = []                     # clean only these joints (default: all modelled)
     novel = "report"                # novel motion (smooth, outside the learned region): "report"
                                     # leaves it as it is, "correct" corrects it like a glitch
+    frames = "100:900"              # test and correct only these frames (files keep every frame)
+    time = "2.5:10"                 # or these seconds; not both
+    aliases = { LeftHandIndex1 = "LeftFingerBase" }   # take joint = model joint; or a table
+                                    # file: aliases = "aliases.csv" (mocap_clean.io.aliases)
 
     [report]
     plots = false                   # true: PNG plots (needs the plot extra)
@@ -56,10 +62,12 @@ from .batch import ENGINES, BatchResult, clean_batch
 from .cleanup import NOVEL_MODES
 from .errors import ConfigError, ModelError
 from .io import READERS, normalise_read_options, read_motion
+from .io.aliases import check_aliases, read_aliases
 from .io.atomic import check_not_input, check_writable_folder
 from .io.discovery import InputFile, discover_inputs
 from .io.hashing import file_sha256
 from .models import MANIFEST_NAME, METHODS, ModelSet, build_map, canonical_method
+from .motion import FrameRange
 from .progress import FileProgress, JointProgress
 from .reports import STATUS_CLEANED, STATUS_PLANNED, STATUS_SKIPPED, plot_reports, print_summary
 
@@ -147,12 +155,16 @@ def _check_map_parameters(params: Mapping[str, Any], method: str) -> None:
 
 
 def _read_all(
-    files: Sequence[InputFile], read_options: Mapping[str, Mapping[str, Any]], progress: bool
+    files: Sequence[InputFile],
+    read_options: Mapping[str, Mapping[str, Any]],
+    progress: bool,
+    frames: FrameRange | None = None,
 ) -> list[Any]:
     motions = []
     with FileProgress(progress and len(files) > 1, len(files), "reading") as bar:
         for f in files:
-            motions.append(read_motion(f.path, **dict(read_options.get(f.path.suffix.lower(), {}))))
+            m = read_motion(f.path, **dict(read_options.get(f.path.suffix.lower(), {})))
+            motions.append(m if frames is None else m.select_frames(frames.indices(m)))
             bar.advance(f.label)
     return motions
 
@@ -194,21 +206,19 @@ def _training_settings(
     method: str,
     seed: int,
     map_params: Mapping[str, Any],
+    frames: str | None = None,
 ) -> dict[str, Any]:
-    return json.loads(
-        json.dumps(
-            {
-                "exclude_root": bool(exclude_root),
-                "joints": None if joints is None else sorted(joints),
-                "max_patterns": int(max_patterns),
-                "method": method,
-                "seed": int(seed),
-                "map_params": dict(map_params),
-            },
-            sort_keys=True,
-            default=str,
-        )
-    )
+    settings = {
+        "exclude_root": bool(exclude_root),
+        "joints": None if joints is None else sorted(joints),
+        "max_patterns": int(max_patterns),
+        "method": method,
+        "seed": int(seed),
+        "map_params": dict(map_params),
+    }
+    if frames is not None:  # only when set: models trained on whole takes keep their settings
+        settings["frames"] = frames
+    return json.loads(json.dumps(settings, sort_keys=True, default=str))
 
 
 def _model_is_up_to_date(model_dir: Path, hashes: Sequence[str], settings: Mapping[str, Any]):
@@ -229,6 +239,7 @@ def _model_is_up_to_date(model_dir: Path, hashes: Sequence[str], settings: Mappi
         _stored_method(training.get("method", "")),
         training.get("seed", -1),
         training.get("map_params", {}),
+        training.get("frames"),
     )
     if stored_hashes == sorted(hashes) and stored == dict(settings):
         return models
@@ -253,6 +264,7 @@ def train_model(
     progress: bool = True,
     recursive: bool = True,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
+    frames: FrameRange | None = None,
 ) -> TrainResult:
     """Read the training files, train one map per joint and save the model folder.
 
@@ -283,12 +295,16 @@ def train_model(
         Read nothing, train nothing, write nothing: only check the inputs.
     read_options : mapping, optional
         Reader keyword arguments per suffix (``{".c3d": {"kind": "angles"}}``).
+    frames : FrameRange, optional
+        Train on this range of each file's frames only (the good part of a take); recorded in
+        the model's manifest (``training.frames``).
 
     Raises
     ------
     MocapError
-        For a missing or unreadable input, skeletons that differ, bad parameters, or an existing
-        model folder without ``overwrite``.
+        For a missing or unreadable input, skeletons that differ, bad parameters, a range that
+        holds no frame of a file, an existing model folder without ``overwrite``, or a model
+        folder that cannot be written.
     """
     t0 = time.perf_counter()
     target = Path(model_dir)
@@ -314,15 +330,16 @@ def train_model(
     hashes = [file_sha256(f.path) for f in files]
     motions: list[Any] | None = None
     if exclude:  # the joint list depends on the skeleton: read first
-        motions = _read_all(files, options, progress)
+        motions = _read_all(files, options, progress, frames)
     chosen = _training_joints(motions or [], joints, exclude, exclude_root)
-    settings = _training_settings(chosen, exclude_root, max_patterns, method, seed, params)
+    span = None if frames is None else frames.record()
+    settings = _training_settings(chosen, exclude_root, max_patterns, method, seed, params, span)
     if reuse and not overwrite and target.exists():
         existing = _model_is_up_to_date(target, hashes, settings)
         if existing is not None:
             return TrainResult(target, existing, "up to date", labels, time.perf_counter() - t0)
     if motions is None:
-        motions = _read_all(files, options, progress)
+        motions = _read_all(files, options, progress, frames)
     if target.exists() and not overwrite:
         raise ModelError(
             "model folder exists"
@@ -343,6 +360,8 @@ def train_model(
             progress=bar.callback,
             **params,
         )
+    if span is not None:
+        models.manifest.setdefault("training", {})["frames"] = span
     target.parent.mkdir(parents=True, exist_ok=True)
     models.save(target, overwrite=overwrite)
     return TrainResult(target, models, "trained", labels, time.perf_counter() - t0)
@@ -361,6 +380,7 @@ class TrainStep:
     seed: int = 0
     jobs: int | None = None
     map_params: dict[str, Any] = field(default_factory=dict)
+    frames: FrameRange | None = None
 
 
 @dataclass
@@ -374,6 +394,8 @@ class CleanStep:
     halvings: int = 20
     joints: list[str] | None = None
     novel: str = "report"
+    frames: FrameRange | None = None
+    aliases: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -463,6 +485,35 @@ class _Table:
         if unknown:
             known = sorted(self.used | set(subtables))
             self.fail(unknown[0], f"unknown key (expected one of {', '.join(known)})")
+
+
+def _frame_range(table: _Table) -> FrameRange | None:
+    """``frames = "START:STOP"`` or ``time = "START:STOP"`` (seconds), at most one of them."""
+    frames, time = table.string("frames", None), table.string("time", None)
+    if frames is not None and time is not None:
+        table.fail("time", "give frames or time, not both")
+    if frames is None and time is None:
+        return None
+    key, text = ("frames", frames) if frames is not None else ("time", time)
+    try:
+        return FrameRange.parse(text, "frames" if key == "frames" else "seconds")
+    except ConfigError as exc:
+        table.fail(key, exc.reason.replace(f"--{key} ", ""))
+
+
+def _aliases(table: _Table) -> dict[str, str]:
+    """``aliases = { TAKE = "MODEL" }`` or ``aliases = "table.csv"`` (relative to the file)."""
+    value = table._get("aliases", None)
+    if value is None:
+        return {}
+    if isinstance(value, str):
+        return read_aliases(_rel(table.file.parent / value))
+    if not isinstance(value, dict) or not all(isinstance(v, str) for v in value.values()):
+        table.fail("aliases", f'expected a table of TAKE = "MODEL" or a file name, got {value!r}')
+    try:
+        return check_aliases(value.items())
+    except ConfigError as exc:
+        table.fail("aliases", exc.reason)
 
 
 def _rel(path: Path) -> Path:
@@ -558,6 +609,7 @@ def _train_section(p: Path, data: Any) -> TrainStep:
         seed=t.integer("seed", 0, 0),
         jobs=t.integer("jobs", 0, 0) or None,
         map_params=dict(map_table.data),
+        frames=_frame_range(t),
     )
     t.done(subtables=("map",))
     return train
@@ -580,6 +632,8 @@ def _clean_section(p: Path, data: Any, train: TrainStep | None) -> CleanStep:
         halvings=c.integer("halvings", 20, 0),
         joints=c.strings("joints") or None,
         novel=c.string("novel", "report", choices=NOVEL_MODES),
+        frames=_frame_range(c),
+        aliases=_aliases(c),
     )
     if clean.scheduler is not None and clean.engine != "dask":
         c.fail("scheduler", 'needs engine = "dask"')
@@ -694,6 +748,7 @@ def run_pipeline(
             seed=t.seed,
             jobs=t.jobs,
             map_params=t.map_params,
+            frames=t.frames,
             overwrite=overwrite or force,
             reuse=not force,
             dry_run=dry_run,
@@ -724,6 +779,8 @@ def run_pipeline(
             novel=c.novel,
             progress=progress,
             read_options=pipe.read_options,
+            frames=c.frames,
+            aliases=c.aliases,
         )
         b = result.clean
         say(

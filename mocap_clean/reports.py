@@ -471,7 +471,9 @@ def _files_table(summary: pd.DataFrame) -> Any:
     folder = _common_folder([str(f) for f in per_file.index])
     joints = sorted(set(per_file["joints"]))
     title = f"Cleaned files ({len(per_file)}, " + (
-        f"{joints[0]} joints" if len(joints) == 1 else f"{joints[0]}-{joints[-1]} joints"
+        f"{joints[0]} modelled joints"
+        if len(joints) == 1
+        else f"{joints[0]}-{joints[-1]} modelled joints"
     )
     title += f") in {folder}" if folder else ")"
     rows = per_file.copy()

@@ -302,7 +302,7 @@ def test_print_summary(tmp_path, frames):
     assert "Knee" in text  # top offender
     assert "broken.bvh:12: expected 96 values" in text
     assert "2 ok, 1 failed, 0 skipped" in text
-    assert "Cleaned files (2, 1-2 joints)" in text  # b.bvh has one joint
+    assert "Cleaned files (2, 1-2 modelled joints)" in text  # b.bvh has one joint
     # per-file row for a.bvh: frames 10, tested 19, gaps 1, invalid 3, corrected 2, unresolved 1,
     # novel 0, one-sided 0 (no novel cell corrected: no "novel corr." column)
     assert re.search(r"\ba\.bvh +10 +19 +1 +3 +2 +1 +0 +0\n", text), text
