@@ -238,7 +238,7 @@ FramesOption = Annotated[
         metavar="START:STOP",
         help="Only these frames: the file's frame numbers from 0, half-open like a Python slice "
         "(100:900 is frames 100 to 899; 100: and :900 leave an end open; a STOP past the end "
-        "means the end). Written files keep every frame.",
+        "means the end). clean: written files keep every frame.",
     ),
 ]
 TimeOption = Annotated[
