@@ -491,8 +491,10 @@ def clean_batch(
     dry_run : bool
         Plan only: nothing is read, cleaned or written; the manifest says what would be done.
     overwrite : bool
-        Replace existing files at the output paths. Outputs that this tool wrote into the same
-        ``out_dir`` (listed in its manifest) are replaced without it when they are out of date.
+        Replace existing files at the output paths, and the files and reports of an earlier
+        batch in ``out_dir`` made with another model or settings (another configuration hash in
+        its manifest; :attr:`BatchResult.replaced` lists them). Outputs that this tool wrote
+        with the same configuration are replaced without it when their input changed.
     halvings : int
         Dichotomic halvings of the correction.
     joints : sequence of str, optional
@@ -521,8 +523,9 @@ def clean_batch(
     Raises
     ------
     MocapError
-        Before any work: a missing or bad input, model or option, an output that is an input, or an
-        existing output without ``overwrite``. Problems with one file never raise: they are failures
+        Before any work: a missing or bad input, model or option, an output that is an input, an
+        output folder that cannot be written, or an existing output (or outputs of another
+        configuration) without ``overwrite``. Problems with one file never raise: they are failures
         in the manifest.
     """
     t_start = time.perf_counter()

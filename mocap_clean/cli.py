@@ -3,9 +3,10 @@
 Output: ``--json`` writes machine output on stdout and nothing else there; human tables go to stdout
 otherwise; progress bars, per-file failures and errors go to stderr.
 
-Exit codes: 0 success; 1 some files failed or some frames stayed unresolved; 2 bad usage, options,
-configuration or input, found before any work (a :class:`~mocap_clean.MocapError` prints one line
-``error: <message>`` on stderr, with no traceback; a bug still shows its traceback).
+Exit codes: 0 success; 1 some files of a batch failed (others were cleaned) or some frames stayed
+unresolved; 2 bad usage, options, configuration or input, found before any work where it can be
+(a :class:`~mocap_clean.MocapError` prints one line ``error: <message>`` on stderr, with no
+traceback; a bug still shows its traceback), or a batch whose every file failed for its content.
 
 Adding a command: write a function with typer annotations in this module (or in a module imported
 at its end) and decorate it with ``@command()``; it gets the same error handling and exit codes.
