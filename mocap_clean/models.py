@@ -126,6 +126,8 @@ def _skeleton_differences(
     parents: Sequence[int],
     ref_names: Sequence[str],
     ref_parents: Sequence[int],
+    *,
+    alias_hint: bool = False,
 ) -> list[str]:
     """Describe how skeleton (names, parents) differs from the reference one; empty when equal.
 
@@ -159,7 +161,7 @@ def _skeleton_differences(
             "different parents "
             + ", ".join(f"{n} (parent {mine[n]!r}, expected {theirs[n]!r})" for n in moved)
         )
-    if missing and len(missing) == len(extra):
+    if alias_hint and missing and len(missing) == len(extra):
         # Most often the same joints under other names: say how to map them.
         hint = " ".join(f"--alias {e}={m}" for e, m in zip(extra, missing, strict=True))
         parts[-1] += f" (the same joints under other names? {hint})"
@@ -527,7 +529,9 @@ class ModelSet:
             For a requested joint that is not modelled, or an alias of a joint the motion lacks.
         """
         names, parents = self.skeleton
-        diff = _skeleton_differences(self._renamed(motion, aliases), motion.parents, names, parents)
+        diff = _skeleton_differences(
+            self._renamed(motion, aliases), motion.parents, names, parents, alias_hint=True
+        )
         if diff:
             model = f" {self.directory}" if self.directory is not None else ""
             if len(diff) == 1 and " joints differ " in diff[0]:
