@@ -3,6 +3,7 @@
 Public names::
 
     from mocap_clean import read_motion, write_motion, Motion, ModelSet, clean, CleanResult, MocapError
+    from mocap_clean import FrameRange  # clean(motion, models, frames=FrameRange.parse("100:900"))
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import importlib
 from typing import Any
 
 from .errors import ConfigError, MocapError, ModelError, ParseError, SkeletonMismatchError
-from .motion import Motion
+from .motion import FrameRange, Motion
 
 __version__ = "0.1.0"
 
@@ -26,6 +27,7 @@ _LAZY = {
 __all__ = [
     "CleanResult",
     "ConfigError",
+    "FrameRange",
     "MocapError",
     "ModelError",
     "ModelSet",
