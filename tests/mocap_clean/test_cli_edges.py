@@ -4,6 +4,7 @@ ranges, --include-root, joint aliases, --overwrite between configurations) do wh
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -15,6 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import FIXTURES, ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from mocap_clean import cli, read_motion
@@ -508,3 +511,28 @@ def test_pipeline_with_an_unwritable_clean_folder_does_not_train(
     line = one_line(invoke("run", pipe), 2)
     assert "cannot create the output folder" in line
     assert not (tmp_path / "m").exists()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    n=st.integers(1, 300),
+    rate=st.sampled_from([24.0, 30.0, 50.0, 59.94, 60.0, 85.0, 120.0]),
+    a=st.floats(0, 6, allow_nan=False),
+    length=st.floats(0.001, 6, allow_nan=False),
+)
+def test_time_range_holds_exactly_the_frames_in_it(n: int, rate: float, a: float, length: float):
+    """Frame i is in ``--time a:b`` when a <= i / rate < b (half-open), up to rounding at 1e-9."""
+    motion = dataclasses.replace(_TAKE_MOTION.select_frames(slice(0, n)), frame_time=1.0 / rate)
+    b = a + length
+    t = np.arange(n) / rate
+    inside = np.flatnonzero((t >= a - 1e-9 * (1 + a)) & (t < b - 1e-9 * (1 + b)))
+    r = FrameRange(a, b, "seconds")
+    if not inside.size:
+        with pytest.raises(MocapError, match="holds no frame"):
+            r.indices(motion)
+        return
+    span = r.indices(motion)
+    assert (span.start, span.stop) == (inside[0], inside[-1] + 1)
+
+
+_TAKE_MOTION = read_motion(TAKE)
