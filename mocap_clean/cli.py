@@ -18,6 +18,7 @@ import enum
 import functools
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -492,7 +493,10 @@ def _print_failures(result: Any) -> None:
     (exit 2, like one bad file under ``inspect``), else ``failed:`` (exit 1, the batch went on)."""
     word = "error" if result.all_bad_input else "failed"
     for file, error in result.failures:
-        typer.echo(f"{word}: {file}: {error}", err=True)
+        # "file:12: ..." as inspect prints a line number (the manifest keeps "line 12: ...")
+        line = re.match(r"line (\d+): ", error or "")
+        where = f"{file}:{line.group(1)}: {error[line.end() :]}" if line else f"{file}: {error}"
+        typer.echo(f"{word}: {where}", err=True)
 
 
 def _print_batch(result: Any, console: Any) -> None:

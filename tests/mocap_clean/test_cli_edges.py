@@ -536,3 +536,12 @@ def test_time_range_holds_exactly_the_frames_in_it(n: int, rate: float, a: float
 
 
 _TAKE_MOTION = read_motion(TAKE)
+
+
+@pytest.mark.parametrize("name", ["trunc", "malformed", "zero"])
+def test_clean_says_what_inspect_says_of_a_bad_file(
+    bad: dict[str, Path], model: Path, tmp_path: Path, name: str
+) -> None:
+    """One bad file: the same line (file:line: problem) and exit code under both commands."""
+    seen = one_line(invoke("inspect", bad[name]), 2)
+    assert one_line(invoke("clean", bad[name], "--model", model, "--out", tmp_path), 2) == seen
