@@ -3,6 +3,7 @@
 Public names::
 
     from mocap_clean import read_motion, write_motion, Motion, ModelSet, clean, CleanResult, MocapError
+    from mocap_clean import FrameRange  # clean(motion, models, frames=FrameRange.parse("100:900"))
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from .errors import (
     ParseError,
     SkeletonMismatchError,
 )
-from .motion import Motion
+from .motion import FrameRange, Motion
 
 __version__ = "0.1.0"
 
@@ -33,6 +34,7 @@ _LAZY = {
 __all__ = [
     "CleanResult",
     "ConfigError",
+    "FrameRange",
     "MocapError",
     "MocapWarning",
     "ModelError",
