@@ -55,6 +55,8 @@ from .reports import (
     STATUS_PLANNED,
     STATUS_SKIPPED,
     SUMMARY_COLUMNS,
+    count_rows,
+    coverage_warnings,
     pandas_dtypes,
     summarize,
     write_table_parquet,
@@ -173,9 +175,23 @@ class BatchResult:
         failed = self.manifest[self.manifest["status"] == STATUS_FAILED]
         return list(zip(failed["file"], failed["error"], strict=True))
 
+    @property
+    def poor_coverage(self) -> pd.DataFrame:
+        """The (file, joint) pairs the model covers poorly
+        (:func:`mocap_clean.reports.coverage_warnings`)."""
+        return coverage_warnings(self.summary)
+
+    def counts(self, by: str) -> list[dict[str, Any]]:
+        """Cell counts and the largest correction per ``"file"`` or per ``"joint"``
+        (:func:`mocap_clean.reports.count_rows`), as records."""
+        if not len(self.summary):
+            return []
+        return count_rows(self.summary, by).reset_index().to_dict(orient="records")
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description (the CLI's ``--json`` output)."""
         rows = self.manifest.astype(object).where(self.manifest.notna(), None)
+        warn = self.poor_coverage.drop(columns=["message"])
         return {
             "out_dir": str(self.out_dir),
             "dry_run": self.dry_run,
@@ -191,6 +207,12 @@ class BatchResult:
             "novel_corrected_cells": self.n_novel_corrected,
             "glitch_corrected_cells": self.n_glitches_corrected,
             "one_sided_cells": self.n_one_sided,
+            "largest_correction_deg": float(self.summary["max_correction_deg"].max())
+            if len(self.summary)
+            else 0.0,
+            "per_file": self.counts("file"),
+            "per_joint": self.counts("joint"),
+            "poor_coverage": warn.to_dict(orient="records"),
             "seconds": round(self.seconds, 3),
             "exit_code": self.exit_code,
             "manifest": rows.to_dict(orient="records"),
@@ -710,6 +732,20 @@ def _run_plan(
             runner.close()
 
 
+def _current_summary(old: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:
+    """An earlier run's summary rows with this version's columns: counted again from its frames
+    when it lacks some (the node coverage, which the frames do not hold, is kept)."""
+    if all(c in old.columns for c in SUMMARY_COLUMNS):
+        return old
+    if any(c not in frames.columns for c in FRAMES_COLUMNS):
+        return old
+    coverage: dict[str, dict[str, float]] = {}
+    if "node_coverage" in old.columns:
+        for f, j, v in zip(old["file"], old["joint"], old["node_coverage"], strict=True):
+            coverage.setdefault(str(f), {})[str(j)] = float(v)
+    return summarize(frames, coverage)
+
+
 def _report_tables(plan: _Plan, parts: _Collected, out_dir: Path) -> tuple[pd.DataFrame, ...]:
     """The frames and summary tables of every file, in input order: the cleaned files' new rows,
     the skipped files' rows from the earlier reports."""
@@ -720,6 +756,8 @@ def _report_tables(plan: _Plan, parts: _Collected, out_dir: Path) -> tuple[pd.Da
         old_summary = _previous_rows(out_dir, "summary", plan.skipped_labels)
         if old_frames is not None:
             by_label_f = dict(tuple(old_frames.groupby("file", sort=False)))
+        if old_summary is not None and old_frames is not None:
+            old_summary = _current_summary(old_summary, old_frames)
         if old_summary is not None:
             by_label_s = dict(tuple(old_summary.groupby("file", sort=False)))
     new_summary: dict[str, pd.DataFrame] = {}

@@ -382,6 +382,8 @@ def clean(
     )
     for file, error in result.failures:
         typer.echo(f"failed: {file}: {error}", err=True)
+    for line in result.poor_coverage["message"]:
+        typer.echo(f"warning: {line}", err=True)
     if json_out:
         _print_json(result.to_dict())
     else:
@@ -402,6 +404,10 @@ def _print_batch(result: Any, console: Any) -> None:
         f"{info['failed']} failed; {info['corrected_cells']} cells corrected, "
         f"{info['unresolved_cells']} unresolved ({result.seconds:.1f} s)"
     )
+    if len(result.summary):
+        from .reports import print_summary
+
+        print_summary(result.out_dir, console, reports={"summary": result.summary})
     console.print(f"reports in {result.out_dir} (mocap-clean report {result.out_dir})")
     console.print(_outcome_line(result), markup=False, highlight=False)
 
@@ -451,6 +457,7 @@ def report(
     from .reports import (
         STATUS_FAILED,
         count_rows,
+        coverage_warnings,
         plot_reports,
         print_summary,
         read_reports,
@@ -486,6 +493,9 @@ def report(
                 "unresolved_cells": unresolved,
                 "files": counts("file"),
                 "joints": counts("joint"),
+                "poor_coverage": []
+                if counted is None
+                else coverage_warnings(counted).drop(columns=["message"]).to_dict("records"),
                 "summary": [] if summary is None else summary.to_dict(orient="records"),
                 "manifest": [] if manifest is None else manifest.to_dict(orient="records"),
                 "plots": [str(p) for p in written],

@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from rigidmap import quaternion as Q
 
-from . import __version__
+from . import __version__, glossary
 from .errors import MocapError
 from .io import read_motion
 from .io.atomic import atomic_path
@@ -56,55 +56,73 @@ __all__ = [
 QUATERNION_CONVENTION = "wxyz, scalar first"
 ANGLE_UNITS = "degrees"
 
+#: the columns of each report table: (name, arrow type), in order
+_COLUMNS: dict[str, list[tuple[str, pa.DataType]]] = {
+    "frames": [
+        ("file", pa.string()),
+        ("frame", pa.int64()),
+        ("joint", pa.string()),
+        ("gap", pa.bool_()),
+        ("distance", pa.float64()),
+        ("threshold", pa.float64()),
+        ("valid", pa.bool_()),
+        ("novel", pa.bool_()),
+        ("corrected", pa.bool_()),
+        ("unresolved", pa.bool_()),
+        ("one_sided", pa.bool_()),
+        ("correction_deg", pa.float64()),
+        ("halvings", pa.int32()),
+    ],
+    "summary": [
+        ("file", pa.string()),
+        ("joint", pa.string()),
+        ("frames", pa.int64()),
+        ("tested", pa.int64()),
+        ("gaps", pa.int64()),
+        ("valid", pa.int64()),
+        ("invalid", pa.int64()),
+        ("corrected", pa.int64()),
+        ("unresolved", pa.int64()),
+        ("novel", pa.int64()),
+        ("novel_corrected", pa.int64()),
+        ("novel_left", pa.int64()),
+        ("one_sided", pa.int64()),
+        ("mean_correction_deg", pa.float64()),
+        ("max_correction_deg", pa.float64()),
+        ("node_coverage", pa.float64()),
+        ("threshold", pa.float64()),
+        ("poor_coverage", pa.bool_()),
+    ],
+    "manifest": [
+        ("file", pa.string()),
+        ("sha256", pa.string()),
+        ("status", pa.string()),
+        ("error", pa.string()),
+        ("output", pa.string()),
+        ("seconds", pa.float64()),
+        ("config_hash", pa.string()),
+        ("tool_version", pa.string()),
+    ],
+}
+
+
+def _description(kind: str, name: str, kind_of: pa.DataType) -> str:
+    """A column's ``description`` field metadata, from the glossary: a frames flag is one cell's
+    membership of the count of the same name."""
+    text = glossary.define(name)
+    if kind == "frames" and pa.types.is_boolean(kind_of) and name != "gap":
+        return f"True for a cell counted as {name}. {name}: {text}"
+    return text
+
+
 SCHEMAS: dict[str, pa.Schema] = {
-    "frames": pa.schema(
+    kind: pa.schema(
         [
-            ("file", pa.string()),
-            ("frame", pa.int64()),
-            ("joint", pa.string()),
-            ("gap", pa.bool_()),
-            ("distance", pa.float64()),
-            ("threshold", pa.float64()),
-            ("valid", pa.bool_()),
-            ("novel", pa.bool_()),
-            ("corrected", pa.bool_()),
-            ("unresolved", pa.bool_()),
-            ("one_sided", pa.bool_()),
-            ("correction_deg", pa.float64()),
-            ("halvings", pa.int32()),
+            pa.field(name, t, metadata={"description": _description(kind, name, t)})
+            for name, t in cols
         ]
-    ),
-    "summary": pa.schema(
-        [
-            ("file", pa.string()),
-            ("joint", pa.string()),
-            ("frames", pa.int64()),
-            ("tested", pa.int64()),
-            ("gaps", pa.int64()),
-            ("invalid", pa.int64()),
-            ("corrected", pa.int64()),
-            ("unresolved", pa.int64()),
-            ("novel", pa.int64()),
-            ("novel_corrected", pa.int64()),
-            ("one_sided", pa.int64()),
-            ("mean_correction_deg", pa.float64()),
-            ("max_correction_deg", pa.float64()),
-            ("node_coverage", pa.float64()),
-            ("threshold", pa.float64()),
-        ]
-    ),
-    "manifest": pa.schema(
-        [
-            ("file", pa.string()),
-            ("sha256", pa.string()),
-            ("status", pa.string()),
-            ("error", pa.string()),
-            ("output", pa.string()),
-            ("seconds", pa.float64()),
-            ("config_hash", pa.string()),
-            ("tool_version", pa.string()),
-        ]
-    ),
+    )
+    for kind, cols in _COLUMNS.items()
 }
 
 
@@ -133,11 +151,13 @@ MANIFEST_STATUSES = (STATUS_CLEANED, STATUS_FAILED, STATUS_SKIPPED)
 SUMMARY_COUNTS = (
     "tested",
     "gaps",
+    "valid",
     "invalid",
     "corrected",
     "unresolved",
     "novel",
     "novel_corrected",
+    "novel_left",
     "one_sided",
 )
 
@@ -171,20 +191,22 @@ def summarize(
     -------
     DataFrame
         Columns :data:`SUMMARY_COLUMNS`, in order of first appearance; the cell counts are the
-        sums of the frames table's flags. ``frames``: rows (frames of the take); ``tested``:
-        cells with data (``frames - gaps``); ``invalid``: tested cells not ``valid``
-        (``corrected + unresolved`` + the novel cells left as they are); ``novel``: novel cells
-        (corrected or not); ``novel_corrected``: those corrected (``novel="correct"``; they are
-        also counted in ``corrected``); ``one_sided``: cells of corrected excursions with a jump
-        on one side only. ``mean/max_correction_deg`` are over the corrected cells (0 when
-        none); ``threshold`` is the joint's threshold in degrees.
+        sums of the frames table's flags, named and related as :mod:`mocap_clean.glossary`
+        defines them: ``frames = tested + gaps``, ``tested = valid + invalid``, ``invalid =
+        corrected + unresolved + novel_left``; ``novel`` (corrected or not) is part of
+        ``invalid``, ``novel_corrected`` (``novel="correct"``) of ``novel`` and of
+        ``corrected``. ``mean/max_correction_deg`` are over the corrected cells (0 when none);
+        ``threshold`` is the joint's threshold in degrees; ``poor_coverage`` is True when more
+        than :data:`~mocap_clean.glossary.POOR_COVERAGE_SHARE` of the tested cells are invalid.
     """
     missing = [c for c in FRAMES_COLUMNS if c not in frames.columns]
     if missing:
         raise ValueError(f"frames table lacks columns {missing}")
     coverage = coverage or {}
     gap = frames["gap"].to_numpy(bool)
+    valid = frames["valid"].to_numpy(bool)
     corrected = frames["corrected"].to_numpy(bool)
+    unresolved = frames["unresolved"].to_numpy(bool)
     novel = frames["novel"].to_numpy(bool)
     work = pd.DataFrame(
         {
@@ -192,11 +214,13 @@ def summarize(
             "joint": frames["joint"],
             "tested": ~gap,
             "gaps": gap,
-            "invalid": ~frames["valid"].to_numpy(bool) & ~gap,
+            "valid": valid,
+            "invalid": ~valid & ~gap,
             "corrected": corrected,
-            "unresolved": frames["unresolved"].to_numpy(bool),
+            "unresolved": unresolved,
             "novel": novel,
             "novel_corrected": novel & corrected,
+            "novel_left": novel & ~corrected & ~unresolved,
             "one_sided": frames["one_sided"].to_numpy(bool),
             "corr": np.where(corrected, frames["correction_deg"].to_numpy(np.float64), np.nan),
             "threshold": frames["threshold"].to_numpy(np.float64),
@@ -221,9 +245,52 @@ def summarize(
         ],
         dtype=np.float64,
     )
+    out["poor_coverage"] = poor_coverage(out["invalid"], out["tested"])
     out["file"] = out["file"].astype("str")
     out["joint"] = out["joint"].astype("str")
     return out[SUMMARY_COLUMNS]
+
+
+def poor_coverage(invalid: Any, tested: Any) -> np.ndarray:
+    """Whether the share of invalid cells in the tested ones exceeds
+    :data:`~mocap_clean.glossary.POOR_COVERAGE_SHARE` (arrays of counts, same shape; False
+    where nothing was tested)."""
+    invalid = np.asarray(invalid, dtype=np.int64)
+    tested = np.asarray(tested, dtype=np.int64)
+    return invalid > glossary.POOR_COVERAGE_SHARE * tested
+
+
+def coverage_warnings(summary: pd.DataFrame) -> pd.DataFrame:
+    """The (file, joint) rows of a summary table the model covers poorly.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``file, joint, tested, invalid, novel, invalid_share, message`` (``message``: the
+        warning line, :func:`mocap_clean.glossary.poor_coverage_advice`), in summary order;
+        judged again from the counts, so an older summary without ``poor_coverage`` works too.
+    """
+    cols = ["file", "joint", "tested", "invalid", "novel", "invalid_share", "message"]
+    summary = _with_derived_counts(summary)
+    if not len(summary) or not {"invalid", "tested"} <= set(summary.columns):
+        return pd.DataFrame(columns=cols)
+    rows = summary[poor_coverage(summary["invalid"], summary["tested"])]
+    folder = _common_folder([str(f) for f in dict.fromkeys(summary["file"])])
+    out = pd.DataFrame(
+        {
+            "file": rows["file"].astype(str),
+            "joint": rows["joint"].astype(str),
+            "tested": rows["tested"].astype("int64"),
+            "invalid": rows["invalid"].astype("int64"),
+            "novel": rows["novel"].astype("int64") if "novel" in rows else 0,
+        }
+    ).reset_index(drop=True)
+    out["invalid_share"] = out["invalid"] / out["tested"]
+    out["message"] = [
+        glossary.poor_coverage_advice(_relative(f, folder), j, i, t)
+        for f, j, i, t in zip(out["file"], out["joint"], out["invalid"], out["tested"], strict=True)
+    ]
+    return out[cols]
 
 
 # ------------------------------------------------------------------------------------ parquet
@@ -305,10 +372,14 @@ def write_table_parquet(
 def read_reports(out_dir: str | os.PathLike[str]) -> dict[str, pd.DataFrame]:
     """Read the report tables present in ``out_dir``: ``{"frames": ..., "summary": ..., "manifest": ...}``.
 
+    A frames table an older version wrote gets the flags it did not have (``novel``,
+    ``one_sided``) as False.
+
     Raises
     ------
     MocapError
-        If the folder does not exist, holds none of the report files, or one cannot be read.
+        If the folder does not exist, holds none of the report files, or one cannot be read
+        (or is not a frames table this version reads).
     """
     folder = Path(out_dir)
     if not folder.is_dir():
@@ -325,7 +396,33 @@ def read_reports(out_dir: str | os.PathLike[str]) -> dict[str, pd.DataFrame]:
         raise MocapError(
             f"no reports here (expected {', '.join(REPORT_FILES.values())})", file=folder
         )
+    if "frames" in out:
+        out["frames"] = _frames_read_back(out["frames"], folder / REPORT_FILES["frames"])
     return out
+
+
+#: frames columns added after the first reports: an older table lacks them, and had no such cells
+_LATER_FLAGS = ("novel", "one_sided")
+
+
+def _frames_read_back(frames: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """A frames table read from disk, with the flags an older version did not write (False:
+    it had no such cells).
+
+    Raises
+    ------
+    MocapError
+        When it lacks other columns (not a frames table this version reads).
+    """
+    for c in _LATER_FLAGS:
+        if c not in frames.columns:
+            frames = frames.assign(**{c: np.zeros(len(frames), dtype=bool)})
+    missing = [c for c in FRAMES_COLUMNS if c not in frames.columns]
+    if missing:
+        raise MocapError(
+            f"not a frames table this version reads: no column {', '.join(missing)}", file=path
+        )
+    return frames
 
 
 def report_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -351,18 +448,44 @@ def count_rows(summary: pd.DataFrame, by: str) -> pd.DataFrame:
     -------
     DataFrame
         Indexed by ``by``, in order of first appearance: ``frames`` (per file: the take's frames;
-        per joint: summed over the files), ``joints`` (per file) and the counts of
-        :data:`SUMMARY_COUNTS` that ``summary`` has (an older summary may lack some).
+        per joint: summed over the files), ``joints`` (per file), the counts of
+        :data:`SUMMARY_COUNTS` that ``summary`` has (an older summary may lack some; ``valid``
+        and ``novel_left`` are then derived from the others when they can be),
+        ``max_correction_deg`` (the largest correction, degrees) and ``poor_coverage`` (joints
+        or files the model covers poorly).
     """
     if by not in ("file", "joint"):
         raise ValueError(f"Expected `by` to be 'file' or 'joint', got {by!r}.")
+    summary = _with_derived_counts(summary)
     counts = [c for c in SUMMARY_COUNTS if c in summary.columns]
     spec: dict[str, tuple[str, str]] = {"frames": ("frames", "max" if by == "file" else "sum")}
     if by == "file":
         spec["joints"] = ("joint", "size")
     spec.update({c: (c, "sum") for c in counts})
-    out = summary.groupby(by, sort=False).agg(**spec)
-    return out.astype("int64")
+    work = summary
+    if {"invalid", "tested"} <= set(summary.columns):
+        work = summary.assign(poor_coverage=poor_coverage(summary["invalid"], summary["tested"]))
+        spec["poor_coverage"] = ("poor_coverage", "sum")
+    out = work.groupby(by, sort=False).agg(**spec).astype("int64")
+    if "max_correction_deg" in summary.columns:
+        largest = summary.groupby(by, sort=False)["max_correction_deg"].max()
+        out["max_correction_deg"] = largest.astype("float64")
+    return out
+
+
+def _with_derived_counts(summary: pd.DataFrame) -> pd.DataFrame:
+    """``summary`` with ``tested``, ``valid`` and ``novel_left`` where an older summary lacks
+    them, from the glossary's identities."""
+    out = summary
+    if "tested" not in out.columns and {"frames", "gaps"} <= set(out.columns):
+        out = out.assign(tested=out["frames"] - out["gaps"])
+    if "valid" not in out.columns and {"tested", "invalid"} <= set(out.columns):
+        out = out.assign(valid=out["tested"] - out["invalid"])
+    if "novel_left" not in out.columns and {"invalid", "corrected", "unresolved"} <= set(
+        out.columns
+    ):
+        out = out.assign(novel_left=out["invalid"] - out["corrected"] - out["unresolved"])
+    return out
 
 
 def print_summary(
@@ -371,14 +494,16 @@ def print_summary(
     *,
     top: int = 10,
     reports: Mapping[str, pd.DataFrame] | None = None,
+    legend: bool = True,
 ) -> None:
     """Print the reports of ``out_dir`` as rich tables.
 
-    Per file: frames and the cell counts (tested, gaps, invalid, corrected, unresolved, novel,
-    novel corrected when some were, one-sided; summed over joints); per joint, the ``top`` joints
-    with the most invalid cells over all files; a line on novel and one-sided cells; and the
-    files that failed. The tables fit 80 columns for the usual counts (joint names are never
-    cut; long file names fold).
+    Per file: frames and the cell counts (summed over joints) and the largest correction; per
+    joint, the ``top`` joints with the most invalid cells over all files; a line on novel and
+    one-sided cells; the joints the model covers poorly; a short legend of the words
+    (:mod:`mocap_clean.glossary`); and the files that failed. The tables fit the console's
+    width: columns are dropped (the legend names them), joint names are never cut, long file
+    names fold; file names are shown relative to the folder they share.
 
     Parameters
     ----------
@@ -389,16 +514,30 @@ def print_summary(
         Joints listed among the top offenders.
     reports : mapping of str to DataFrame, optional
         The tables of ``out_dir`` when the caller has already read them (:func:`read_reports`).
+    legend : bool
+        Print the legend under the tables.
     """
     if reports is None:
         reports = read_reports(out_dir)
     summary = _summary_of(reports)
+    width = int(getattr(console, "width", 80) or 80)
     if summary is not None and len(summary):
-        console.print(_files_table(summary))
-        joints = _joints_table(summary, top)
-        console.print(joints if joints is not None else "No invalid frames.")
+        table, shown, dropped = _files_table(summary, width)
+        console.print(table)
+        joints = _joints_table(summary, top, width)
+        if joints is None:
+            console.print("No invalid cells.")
+        else:
+            console.print(joints[0])
+            shown, dropped = shown | joints[1], dropped | joints[2]
+        plain = {"markup": False, "highlight": False, "soft_wrap": False}
         for line in _evidence_lines(summary):  # sentences: wrapped at words, not cut
-            console.print(line, markup=False, highlight=False, soft_wrap=False)
+            console.print(line, **plain)
+        for line in _coverage_lines(summary):
+            console.print(line, **plain)
+        if legend:
+            for line in _legend(summary, shown, dropped - shown):
+                console.print(line, style="dim", **plain)
     manifest = reports.get("manifest")
     if manifest is not None and len(manifest):
         counts = manifest["status"].value_counts()
@@ -415,45 +554,92 @@ _HEADERS = {
     "frames": "frames",
     "tested": "tested",
     "gaps": "gaps",
+    "valid": "valid",
     "invalid": "invalid",
     "corrected": "cor-\nrected",
     "unresolved": "unre-\nsolved",
     "novel": "novel",
     "novel_corrected": "novel\ncorr.",
     "one_sided": "one-\nsided",
+    "max_correction_deg": "max°",
 }
-#: the count columns of the per-file and per-joint tables, in order
-_FILE_COLUMNS = ("frames", "tested", "gaps", "invalid", "corrected", "unresolved", "novel",
-                 "novel_corrected", "one_sided")  # fmt: skip
-_JOINT_COLUMNS = ("tested", "invalid", "corrected", "unresolved", "novel", "novel_corrected",
-                  "one_sided", "gaps")  # fmt: skip
+#: the columns of the per-file and per-joint tables, in order
+_FILE_COLUMNS = ("frames", "tested", "gaps", "valid", "invalid", "corrected", "unresolved",
+                 "novel", "novel_corrected", "one_sided", "max_correction_deg")  # fmt: skip
+_JOINT_COLUMNS = ("tested", "valid", "invalid", "corrected", "unresolved", "novel",
+                  "novel_corrected", "one_sided", "gaps", "max_correction_deg")  # fmt: skip
+#: the order in which columns go when a table is too wide (first gone first): those that
+#: follow from the others, then the rare kinds; tested, invalid, corrected, unresolved and
+#: novel always stay
+_DROP_ORDER = ("valid", "frames", "one_sided", "gaps", "novel_corrected", "max_correction_deg")
+#: the narrowest a folding file column is made before columns are dropped for it
+_MIN_FILE_WIDTH = 16
 
 
-def _count_table(title: str, first: str, rows: pd.DataFrame, columns: Sequence[str]) -> Any:
-    """A compact rich Table: ``first`` (the index of ``rows``) and the count ``columns`` present
-    (``novel_corrected`` only when some novel cell was corrected), numbers never cut."""
-    from rich import box
-    from rich.table import Table  # rich costs start-up time; tables are only built to print
+def _cell_text(column: str, value: Any) -> str:
+    return f"{float(value):.1f}" if column == "max_correction_deg" else str(int(value))
 
+
+def _plain_len(text: str) -> int:
+    from rich.text import Text
+
+    return Text.from_markup(text).cell_len
+
+
+def _fit_columns(
+    names: Sequence[str], rows: pd.DataFrame, columns: Sequence[str], first: str, width: int
+) -> tuple[list[str], dict[str, int]]:
+    """The count columns that fit ``width`` beside the name column (whole joint names; file
+    names may fold down to :data:`_MIN_FILE_WIDTH`), and each shown column's width."""
     shown = [c for c in columns if c in rows.columns]
     if "novel_corrected" in shown and not rows["novel_corrected"].any():
         shown.remove("novel_corrected")
-    # Header rule only, columns one space apart: ten count columns and the names fit 80.
-    t = Table(title=title, box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 0))
+    widths = {c: max(_plain_len(_cell_text(c, v)) for v in rows[c].tolist()) for c in shown}
+    for c in shown:
+        widths[c] = max(widths[c], *(len(h) for h in _HEADERS[c].split("\n")))
+    name_width = max(_plain_len(n) for n in [*names, first])
+    if first == "file":
+        name_width = min(name_width, _MIN_FILE_WIDTH)
+
+    def total() -> int:  # one space between columns
+        return name_width + sum(widths[c] + 1 for c in shown)
+
+    for c in _DROP_ORDER:
+        if total() <= width:
+            break
+        if c in shown:
+            shown.remove(c)
+    return shown, {c: widths[c] for c in shown}
+
+
+def _count_table(
+    title: str, first: str, rows: pd.DataFrame, columns: Sequence[str], width: int
+) -> tuple[Any, set[str], set[str]]:
+    """A compact rich Table: ``first`` (the index of ``rows``) and the count ``columns`` present
+    that fit ``width`` (``novel_corrected`` only when some novel cell was corrected), numbers
+    and joint names never cut; with the columns shown and those dropped for width."""
+    from rich import box
+    from rich.table import Table  # rich costs start-up time; tables are only built to print
+
     names = [str(i) for i in rows.index]
+    shown, widths = _fit_columns(names, rows, columns, first, width)
+    wanted = {c for c in columns if c in rows.columns}
+    if "novel_corrected" in wanted and not rows["novel_corrected"].any():
+        wanted.discard("novel_corrected")
+    # Header rule only, columns one space apart.
+    t = Table(title=title, box=box.SIMPLE_HEAD, show_edge=False, padding=(0, 0))
     if first == "joint":
         t.add_column(first, no_wrap=True, min_width=max(len(n) for n in names))
     else:
         t.add_column(first, overflow="fold")
     for c in shown:
-        width = max(len(str(v)) for v in [*rows[c].tolist(), *_HEADERS[c].split("\n")])
-        t.add_column(_HEADERS[c], justify="right", no_wrap=True, min_width=width)
+        t.add_column(_HEADERS[c], justify="right", no_wrap=True, min_width=widths[c])
     for name, r in zip(names, rows[shown].itertuples(index=False), strict=True):
-        cells = [str(int(v)) for v in r]
+        cells = [_cell_text(c, v) for c, v in zip(shown, r, strict=True)]
         if "unresolved" in shown and int(r[shown.index("unresolved")]):
             cells[shown.index("unresolved")] = f"[red]{cells[shown.index('unresolved')]}[/]"
         t.add_row(name, *cells)
-    return t
+    return t, set(shown), wanted - set(shown)
 
 
 def _common_folder(labels: Sequence[str]) -> str:
@@ -465,8 +651,14 @@ def _common_folder(labels: Sequence[str]) -> str:
     return "" if folder in ("", os.sep, ".") else folder
 
 
-def _files_table(summary: pd.DataFrame) -> Any:
-    """Per file: frames and cell counts, with a total row for several files (a rich Table)."""
+def _relative(label: str, folder: str) -> str:
+    """A file label relative to ``folder`` (the label itself when ``folder`` is '')."""
+    return os.path.relpath(label, folder) if folder else label
+
+
+def _files_table(summary: pd.DataFrame, width: int = 80) -> tuple[Any, set[str], set[str]]:
+    """Per file: frames, cell counts and the largest correction, with a total row for several
+    files (a rich Table, and the columns shown and dropped)."""
     per_file = count_rows(summary, "file")
     folder = _common_folder([str(f) for f in per_file.index])
     joints = sorted(set(per_file["joints"]))
@@ -475,16 +667,20 @@ def _files_table(summary: pd.DataFrame) -> Any:
     )
     title += f") in {folder}" if folder else ")"
     rows = per_file.copy()
-    if folder:
-        rows.index = [os.path.relpath(str(f), folder) for f in rows.index]
+    rows.index = [_relative(str(f), folder) for f in rows.index]
     if len(per_file) > 1:
-        rows.loc["[b]total[/]"] = rows.sum()
-    return _count_table(title, "file", rows, _FILE_COLUMNS)
+        total = rows.sum()
+        if "max_correction_deg" in rows.columns:
+            total["max_correction_deg"] = rows["max_correction_deg"].max()
+        rows.loc["[b]total[/]"] = total
+    return _count_table(title, "file", rows, _FILE_COLUMNS, width)
 
 
-def _joints_table(summary: pd.DataFrame, top: int) -> Any:
-    """The ``top`` joints with the most invalid cells over all files (a rich Table), or None
-    when no cell is invalid."""
+def _joints_table(
+    summary: pd.DataFrame, top: int, width: int = 80
+) -> tuple[Any, set[str], set[str]] | None:
+    """The ``top`` joints with the most invalid cells over all files (a rich Table, and the
+    columns shown and dropped), or None when no cell is invalid."""
     per_joint = count_rows(summary, "joint")
     per_joint = per_joint[per_joint.invalid > 0].sort_values(
         "invalid", ascending=False, kind="stable"
@@ -492,7 +688,7 @@ def _joints_table(summary: pd.DataFrame, top: int) -> Any:
     if not len(per_joint):
         return None
     title = f"Joints with the most invalid cells (top {min(top, len(per_joint))})"
-    return _count_table(title, "joint", per_joint.head(top), _JOINT_COLUMNS)
+    return _count_table(title, "joint", per_joint.head(top), _JOINT_COLUMNS, width)
 
 
 def _cells(n: int) -> str:
@@ -521,6 +717,45 @@ def _evidence_lines(summary: pd.DataFrame) -> list[str]:
             f"{_cells(one)} of corrected excursions rest on one-sided evidence (a jump, then a "
             "gap or the take's edge; one_sided in frames.parquet)."
         )
+    return lines
+
+
+def _coverage_lines(summary: pd.DataFrame) -> list[str]:
+    """The joints the model covers poorly, one line each, and what to do."""
+    warn = coverage_warnings(summary)
+    if not len(warn):
+        return []
+    share = f"{glossary.POOR_COVERAGE_SHARE:.0%}"
+    lines = [f"Poor coverage: more than {share} of these joints' tested cells are invalid:"]
+    folder = _common_folder([str(f) for f in dict.fromkeys(summary["file"])])
+    for r in warn.itertuples(index=False):
+        lines.append(
+            f"  {_relative(r.file, folder)}: {r.joint}: {r.invalid_share:.0%} of "
+            f"{r.tested} cells ({r.novel} novel)"
+        )
+    lines.append("  The model covers this motion poorly: train on takes that include it.")
+    return lines
+
+
+def _legend(summary: pd.DataFrame, shown: set[str], dropped: set[str]) -> list[str]:
+    """The short legend of the words in the tables (those the summary has), and the columns
+    left out for width."""
+    has = set(summary.columns)
+    terms = ["tested"]
+    if {"novel", "novel_left"} <= has:  # an older summary has no novel counts
+        terms += ["invalid", "novel"]
+    terms.append("unresolved")
+    if "one_sided" in shown and summary["one_sided"].any():
+        terms.append("one_sided")
+    if "max_correction_deg" in shown:
+        terms.append("max_correction_deg")
+    lines = glossary.legend_lines(terms, short=True)
+    if dropped:
+        names = {"one_sided": "one-sided", "novel_corrected": "novel corr.",
+                 "max_correction_deg": "max°"}  # fmt: skip
+        left = ", ".join(names.get(c, c) for c in _HEADERS if c in dropped)
+        lines.append(f"Not shown at this width: {left}.")
+    lines.append("Full definitions: mocap-clean report --help, or the parquet column metadata.")
     return lines
 
 

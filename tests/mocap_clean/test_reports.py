@@ -117,9 +117,10 @@ def test_column_lists_follow_the_design():
         "corrected", "unresolved", "one_sided", "correction_deg", "halvings",
     ]  # fmt: skip
     assert SUMMARY_COLUMNS == [
-        "file", "joint", "frames", "tested", "gaps", "invalid", "corrected", "unresolved",
-        "novel", "novel_corrected", "one_sided",
+        "file", "joint", "frames", "tested", "gaps", "valid", "invalid", "corrected",
+        "unresolved", "novel", "novel_corrected", "novel_left", "one_sided",
         "mean_correction_deg", "max_correction_deg", "node_coverage", "threshold",
+        "poor_coverage",
     ]  # fmt: skip
     assert [c for c in SUMMARY_COLUMNS if c in SUMMARY_COUNTS] == list(SUMMARY_COUNTS)
     assert FRAMES_COLUMNS == list(FRAMES_DTYPES)  # the schema and clean()'s table agree
@@ -188,6 +189,7 @@ def test_summarize_counts_novel_and_one_sided_cells_as_the_frames_flag_them():
             "gaps": frames.gap,
             "invalid": ~frames.valid & ~frames.gap,
             "novel_corrected": frames.novel & frames.corrected,
+            "novel_left": frames.novel & ~frames.corrected & ~frames.unresolved,
         }.get(c, frames.get(c))
         assert s[c].to_dict() == flag.groupby(frames.joint, sort=False).sum().to_dict(), c
     knee, hip = s.loc["Knee"], s.loc["Hip"]
@@ -198,8 +200,9 @@ def test_summarize_counts_novel_and_one_sided_cells_as_the_frames_flag_them():
     assert (s.invalid == s.corrected + s.unresolved + s.novel - s.novel_corrected).all()
     per_file = count_rows(s.reset_index(), "file")
     assert per_file.loc["a.bvh"].to_dict() == {
-        "frames": 12, "joints": 2, "tested": 22, "gaps": 2, "invalid": 9, "corrected": 4,
-        "unresolved": 1, "novel": 7, "novel_corrected": 3, "one_sided": 2,
+        "frames": 12, "joints": 2, "tested": 22, "gaps": 2, "valid": 13, "invalid": 9,
+        "corrected": 4, "unresolved": 1, "novel": 7, "novel_corrected": 3, "novel_left": 4,
+        "one_sided": 2, "poor_coverage": 2, "max_correction_deg": 0.0,
     }  # fmt: skip
     per_joint = count_rows(s.reset_index(), "joint")
     assert list(per_joint.index) == ["Knee", "Hip"] and "joints" not in per_joint
@@ -303,9 +306,10 @@ def test_print_summary(tmp_path, frames):
     assert "broken.bvh:12: expected 96 values" in text
     assert "2 ok, 1 failed, 0 skipped" in text
     assert "Cleaned files (2, 1-2 joints)" in text  # b.bvh has one joint
-    # per-file row for a.bvh: frames 10, tested 19, gaps 1, invalid 3, corrected 2, unresolved 1,
-    # novel 0, one-sided 0 (no novel cell corrected: no "novel corr." column)
-    assert re.search(r"\ba\.bvh +10 +19 +1 +3 +2 +1 +0 +0\n", text), text
+    # per-file row for a.bvh: frames 10, tested 19, gaps 1, valid 16, invalid 3, corrected 2,
+    # unresolved 1, novel 0, one-sided 0, largest correction 30° (no novel cell corrected: no
+    # "novel corr." column)
+    assert re.search(r"\ba\.bvh +10 +19 +1 +16 +3 +2 +1 +0 +0 +30\.0\n", text), text
     assert "novel\ncorr." not in text and "corr." not in text
     assert "novel cell" not in text and "one-sided" not in text  # nothing novel or one-sided
     # tables the caller already read print the same
@@ -350,7 +354,8 @@ def test_print_summary_fits_80_columns_and_says_what_was_novel(tmp_path):
     old = summarize(frames).drop(columns=["tested", "novel", "novel_corrected", "one_sided"])
     again = Console(record=True, width=80)
     print_summary(tmp_path, again, reports={"summary": old})
-    assert "RightHandIndex1" in again.export_text() and "novel" not in again.export_text()
+    text = again.export_text()  # (export_text empties the record: read it once)
+    assert "RightHandIndex1" in text and "novel" not in text
 
 
 def test_print_summary_from_frames_only(tmp_path, frames):
