@@ -24,7 +24,7 @@ from typing import Annotated, Any, TypeVar
 
 import typer
 
-from . import __version__
+from . import __version__, glossary
 from .engines import Engine
 from .errors import ConfigError, MocapError
 from .io import READERS, normalise_read_options, read_motion
@@ -84,6 +84,17 @@ def _main(
     ] = False,
 ) -> None:
     """Find and correct implausible joint orientations in motion-capture takes."""
+
+
+#: the words each command's output uses, defined in its --help (from the glossary)
+_CLEAN_WORDS = ("tested", "gaps", "valid", "invalid", "corrected", "unresolved", "novel",
+                "novel_corrected", "novel_left", "one_sided", "max_correction_deg",
+                "poor_coverage")  # fmt: skip
+_REPORT_WORDS = (*_CLEAN_WORDS, "node_coverage", "threshold")
+_TRAIN_WORDS = ("threshold", "training_frames", "patterns", "epochs", "converged")
+#: rigidmap.RigidMap's defaults and the nodes of a near-constant joint
+#: (mocap_clean.training.CONSTANT_MAX_NODES), for --help without importing them (a test checks)
+_MAP_DEFAULTS = {"n_nodes": 2000, "max_epochs": 30, "constant_max_nodes": 64}
 
 
 # -------------------------------------------------------------------------------- helpers
@@ -264,7 +275,7 @@ def inspect(
 
 
 # ---------------------------------------------------------------------------------- train
-@command()
+@command(epilog=glossary.help_epilog(_TRAIN_WORDS, relations_too=False))
 def train(
     inputs: Annotated[list[Path], typer.Argument(help="Files and/or folders of good takes.")],
     out: Annotated[Path, typer.Option("--out", help="The model folder to write.")],
@@ -279,8 +290,20 @@ def train(
     exclude: Annotated[
         list[str] | None, typer.Option(help="Joints not to model (repeat or comma-separate).")
     ] = None,
-    nodes: Annotated[int | None, typer.Option(help="Map nodes per joint (n_nodes).")] = None,
-    epochs: Annotated[int | None, typer.Option(help="Most training epochs (max_epochs).")] = None,
+    nodes: Annotated[
+        int | None,
+        typer.Option(
+            help=f"Map nodes per joint (n_nodes; default {_MAP_DEFAULTS['n_nodes']}, at most "
+            f"{_MAP_DEFAULTS['constant_max_nodes']} for a joint that barely moves)."
+        ),
+    ] = None,
+    epochs: Annotated[
+        int | None,
+        typer.Option(
+            help=f"Most training epochs (max_epochs; default {_MAP_DEFAULTS['max_epochs']}); "
+            "training stops earlier once converged."
+        ),
+    ] = None,
     layout: Annotated[str | None, typer.Option(help="Node layout on S³ (e.g. superfib).")] = None,
     max_patterns: Annotated[
         int, typer.Option(help="Most training frames per joint (evenly strided).")
@@ -325,23 +348,36 @@ def train(
     if result.models is None:
         console.print(f"would train a model on {len(result.files)} files into {out}")
         return
+    from rich import box
     from rich.table import Table
 
     info = result.to_dict()
-    table = Table(title=f"model {out} ({len(info['joints'])} joints, {result.seconds:.1f} s)")
-    for col in ("joint", "threshold (deg)", "training frames", "patterns"):
-        table.add_column(col, justify="left" if col == "joint" else "right")
+    table = Table(
+        title=f"model {out} ({len(info['joints'])} joints, {result.seconds:.1f} s)",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+    )
+    heads = ("joint", "threshold\n(deg)", "training\nframes", "patterns", "epochs", "converged")
+    for col in heads:
+        table.add_column(col, justify="left" if col == "joint" else "right", no_wrap=True)
     for name, j in info["joints"].items():
         table.add_row(
-            name, f"{j['threshold_deg']:.2f}", str(j["training_frames"]), str(j["patterns"])
+            name,
+            f"{j['threshold_deg']:.2f}",
+            str(j["training_frames"]),
+            str(j["patterns"]),
+            str(j["epochs"]),
+            "yes" if j["converged"] else "no",
         )
     console.print(table)
     for name, why in info["skipped_joints"].items():
         console.print(f"not modelled: {name} ({why})")
+    for line in glossary.legend_lines(_TRAIN_WORDS):
+        console.print(line, style="dim", markup=False, highlight=False, soft_wrap=False)
 
 
 # ---------------------------------------------------------------------------------- clean
-@command()
+@command(epilog=glossary.help_epilog(_CLEAN_WORDS))
 def clean(
     inputs: Annotated[list[Path], typer.Argument(help="Files and/or folders to clean.")],
     model: Annotated[Path, typer.Option("--model", help="A model folder from `train`.")],
@@ -441,7 +477,7 @@ def _outcome_line(result: Any) -> str:
 
 
 # --------------------------------------------------------------------------------- report
-@command()
+@command(epilog=glossary.help_epilog(_REPORT_WORDS))
 def report(
     out_dir: Annotated[Path, typer.Argument(help="An output folder written by `clean`.")],
     plots: Annotated[

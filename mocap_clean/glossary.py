@@ -147,10 +147,13 @@ def legend_lines(terms: Iterable[str], *, short: bool = False) -> list[str]:
 def help_epilog(terms: Sequence[str], *, relations_too: bool = True) -> str:
     """The words a command's output uses, for its ``--help`` epilog (one paragraph per term,
     then the identities)."""
-    lines = legend_lines(terms)
+    lines = [
+        "Words in the output (also in the parquet files' column metadata):",
+        *legend_lines(terms),
+    ]
     if relations_too:
         lines.append("Counts add up: " + "; ".join(relations()) + ".")
-    return "\n\n".join(lines)
+    return "\n".join(lines)
 
 
 def describe_columns(names: Iterable[str]) -> dict[str, str]:

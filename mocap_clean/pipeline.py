@@ -114,6 +114,8 @@ class TrainResult:
                     "threshold_deg": round(float(jm.threshold_deg), 6),
                     "training_frames": jm.summary.get("training_frames"),
                     "patterns": jm.summary.get("patterns"),
+                    "epochs": jm.summary.get("epochs"),
+                    "converged": jm.summary.get("converged"),
                 }
         return {
             "model": str(self.model_dir),
