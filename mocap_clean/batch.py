@@ -29,7 +29,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,7 @@ from .reports import (
     STATUS_SKIPPED,
     SUMMARY_COLUMNS,
     count_rows,
+    coverage_messages,
     coverage_warnings,
     pandas_dtypes,
     summarize,
@@ -181,6 +182,11 @@ class BatchResult:
         (:func:`mocap_clean.reports.coverage_warnings`)."""
         return coverage_warnings(self.summary)
 
+    @property
+    def poor_coverage_messages(self) -> list[str]:
+        """One warning line per file the model covers poorly at some joints."""
+        return coverage_messages(self.summary)
+
     def counts(self, by: str) -> list[dict[str, Any]]:
         """Cell counts and the largest correction per ``"file"`` or per ``"joint"``
         (:func:`mocap_clean.reports.count_rows`), as records."""
@@ -191,7 +197,7 @@ class BatchResult:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description (the CLI's ``--json`` output)."""
         rows = self.manifest.astype(object).where(self.manifest.notna(), None)
-        warn = self.poor_coverage.drop(columns=["message"])
+        warn = self.poor_coverage
         return {
             "out_dir": str(self.out_dir),
             "dry_run": self.dry_run,
@@ -268,6 +274,8 @@ class _Task:
 
 _WORKER_LOCK = threading.Lock()
 _WORKER_MODELS: dict[tuple[str, str], Any] = {}
+#: where this worker process sends its per-joint progress (a process-pool queue), if anywhere
+_WORKER_PROGRESS: Any = None
 
 
 def _worker_models(model_dir: str, model_hash: str) -> Any:
@@ -287,8 +295,11 @@ def _worker_models(model_dir: str, model_hash: str) -> Any:
         return models
 
 
-def _init_worker(model_dir: str, model_hash: str) -> None:
-    """Process-pool initializer: limit threads, import the stack and load the model once."""
+def _init_worker(model_dir: str, model_hash: str, progress: Any = None) -> None:
+    """Process-pool initializer: limit threads, import the stack and load the model once;
+    ``progress`` is the queue the parent's bar reads the per-joint progress from."""
+    global _WORKER_PROGRESS
+    _WORKER_PROGRESS = progress
     limit_threads()
     # A model that fails to load here is reported per file by the task (an initializer that
     # raises would break the whole pool instead).
@@ -352,6 +363,7 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
             joints=joints,
             file=task.label,
             novel=task.novel,
+            progress=_joint_progress(task.label),
         )
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
@@ -369,6 +381,19 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
         }
     row = _manifest_row(task, STATUS_CLEANED, None, time.perf_counter() - t0)
     return {"index": task.index, "row": row, "frames": frames, "coverage": coverage}
+
+
+def _joint_progress(label: str) -> Callable[[int, int, str], None] | None:
+    """The per-joint callback of one file, sending to the parent's bar (None without one)."""
+    queue = _WORKER_PROGRESS
+    if queue is None:
+        return None
+
+    def send(done: int, total: int, joint: str) -> None:
+        with contextlib.suppress(Exception):  # progress must never fail a file
+            queue.put_nowait((label, done, total, joint))
+
+    return send
 
 
 # The task function the executors run; tests swap it for one that crashes its worker.
@@ -716,13 +741,16 @@ def _run_plan(
         bar.advance(result["row"]["file"])
 
     engine, workers, scheduler, model_dir, model_hash = engine_args
-    with FileProgress(progress, len(plan.tasks), "cleaning") as bar:
+    with (
+        FileProgress(progress, len(plan.tasks), "cleaning") as bar,
+        _joint_updates(bar, engine) as queue,
+    ):
         runner = make_engine(
             engine,
             workers,
             scheduler,
             initializer=_init_worker,
-            initargs=(model_dir, model_hash),
+            initargs=(model_dir, model_hash, queue),
             max_tasks_per_child=max_tasks_per_child,
         )
         try:
@@ -730,6 +758,40 @@ def _run_plan(
                 run_tasks(runner, _TASK, plan.tasks, on_result, _failed)
         finally:
             runner.close()
+
+
+@contextlib.contextmanager
+def _joint_updates(bar: FileProgress, engine: str) -> Iterator[Any]:
+    """A queue the pool's workers send per-joint progress to, read into ``bar`` by a thread
+    while the block runs; None when no bar is shown or the engine is not a local pool."""
+    if not bar.active or engine != Engine.PROCESS:
+        yield None
+        return
+    import multiprocessing
+    import queue as queues
+
+    q = multiprocessing.get_context("spawn").Queue()
+    stop = threading.Event()
+
+    def read() -> None:
+        while not stop.is_set():
+            try:
+                label, done, total, joint = q.get(timeout=0.1)
+            except queues.Empty:
+                continue
+            except (EOFError, OSError, ValueError):  # the queue broke with a dying worker
+                return
+            bar.joint(label, done, total, joint)
+
+    reader = threading.Thread(target=read, name="joint-progress", daemon=True)
+    reader.start()
+    try:
+        yield q
+    finally:
+        stop.set()
+        reader.join()
+        q.close()
+        q.cancel_join_thread()
 
 
 def _current_summary(old: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:

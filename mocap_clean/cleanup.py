@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,6 +132,7 @@ def clean(
     novel: str = "report",
     rule: TemporalRule = TemporalRule(),
     correct_novel: bool | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
 ) -> CleanResult:
     """Test every frame of every modelled joint and correct the invalid ones.
 
@@ -182,6 +183,9 @@ def clean(
         The temporal rule's values.
     correct_novel : bool, optional
         Deprecated: ``correct_novel=True`` is ``novel="correct"``.
+    progress : callable(done, total, joint), optional
+        Called after each joint: ``done`` of ``total`` joints cleaned, the last one ``joint``
+        (a long take's progress bar advances by joints).
 
     Returns
     -------
@@ -217,6 +221,8 @@ def clean(
     cell_quats: list[np.ndarray] = []
     swaps = _labelling_swaps(motion, models, names, columns, temporal, rule)
     for k, (name, j) in enumerate(zip(names, columns, strict=True)):
+        if progress is not None and k:  # the joints before this one are done
+            progress(k, n_j, names[k - 1])
         jm = models[name]
         q = motion.quaternions[:, j]
         ok = motion.valid[:, j] & np.isfinite(q).all(axis=1)
@@ -257,6 +263,8 @@ def clean(
         if coverage:
             cov[name] = _node_coverage(jm.map, cells.node, x)
 
+    if progress is not None and n_j:
+        progress(n_j, n_j, names[-1])
     if cell_frames:
         cleaned = motion.replace_rotations(
             np.concatenate(cell_frames), np.concatenate(cell_joints), np.concatenate(cell_quats)

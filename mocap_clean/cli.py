@@ -418,7 +418,7 @@ def clean(
     )
     for file, error in result.failures:
         typer.echo(f"failed: {file}: {error}", err=True)
-    for line in result.poor_coverage["message"]:
+    for line in result.poor_coverage_messages:
         typer.echo(f"warning: {line}", err=True)
     if json_out:
         _print_json(result.to_dict())
@@ -531,7 +531,7 @@ def report(
                 "joints": counts("joint"),
                 "poor_coverage": []
                 if counted is None
-                else coverage_warnings(counted).drop(columns=["message"]).to_dict("records"),
+                else coverage_warnings(counted).to_dict(orient="records"),
                 "summary": [] if summary is None else summary.to_dict(orient="records"),
                 "manifest": [] if manifest is None else manifest.to_dict(orient="records"),
                 "plots": [str(p) for p in written],

@@ -161,12 +161,28 @@ def describe_columns(names: Iterable[str]) -> dict[str, str]:
     return {n: TERMS[n] for n in names if n in TERMS}
 
 
-def poor_coverage_advice(file: str, joint: str, invalid: int, tested: int) -> str:
-    """The warning line for a joint the model covers poorly in one file."""
-    share = invalid / tested if tested else 0.0
+def poor_coverage_advice(
+    file: str, shares: Sequence[tuple[str, float]], n_joints: int, *, most: int = 8
+) -> str:
+    """The warning line for a file whose model covers some joints poorly.
+
+    Parameters
+    ----------
+    file : str
+    shares : sequence of (joint, share)
+        The joints covered poorly and their invalid share of tested cells, largest first.
+    n_joints : int
+        The file's modelled joints.
+    most : int
+        Joints named at most; the others are counted.
+    """
+    named = ", ".join(f"{j} {s:.0%}" for j, s in shares[:most])
+    if len(shares) > most:
+        named += f" and {len(shares) - most} more"
     return (
-        f"{file}: {joint}: {share:.0%} of its {tested} tested cells are invalid (outside the "
-        "model): the model covers this motion poorly; train on takes that include such motion"
+        f"{file}: the model covers {len(shares)} of {n_joints} joints poorly (over "
+        f"{POOR_COVERAGE_SHARE:.0%} of their tested cells invalid: {named}); train on takes "
+        "that include such motion"
     )
 
 

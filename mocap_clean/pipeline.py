@@ -721,7 +721,7 @@ def run_pipeline(
             f"{b.count(STATUS_PLANNED)} planned; "
             f"{b.n_corrected} cells corrected, {b.n_unresolved} unresolved"
         )
-        for line in b.poor_coverage["message"]:
+        for line in b.poor_coverage_messages:
             say(f"warning: {line}")
     if pipe.report is not None and pipe.clean is not None and not dry_run:
         if console is not None:

@@ -266,16 +266,14 @@ def coverage_warnings(summary: pd.DataFrame) -> pd.DataFrame:
     Returns
     -------
     DataFrame
-        Columns ``file, joint, tested, invalid, novel, invalid_share, message`` (``message``: the
-        warning line, :func:`mocap_clean.glossary.poor_coverage_advice`), in summary order;
-        judged again from the counts, so an older summary without ``poor_coverage`` works too.
+        Columns ``file, joint, tested, invalid, novel, invalid_share`` in summary order; judged
+        again from the counts, so an older summary without ``poor_coverage`` works too.
     """
-    cols = ["file", "joint", "tested", "invalid", "novel", "invalid_share", "message"]
+    cols = ["file", "joint", "tested", "invalid", "novel", "invalid_share"]
     summary = _with_derived_counts(summary)
     if not len(summary) or not {"invalid", "tested"} <= set(summary.columns):
         return pd.DataFrame(columns=cols)
     rows = summary[poor_coverage(summary["invalid"], summary["tested"])]
-    folder = _common_folder([str(f) for f in dict.fromkeys(summary["file"])])
     out = pd.DataFrame(
         {
             "file": rows["file"].astype(str),
@@ -286,11 +284,25 @@ def coverage_warnings(summary: pd.DataFrame) -> pd.DataFrame:
         }
     ).reset_index(drop=True)
     out["invalid_share"] = out["invalid"] / out["tested"]
-    out["message"] = [
-        glossary.poor_coverage_advice(_relative(f, folder), j, i, t)
-        for f, j, i, t in zip(out["file"], out["joint"], out["invalid"], out["tested"], strict=True)
-    ]
     return out[cols]
+
+
+def coverage_messages(summary: pd.DataFrame) -> list[str]:
+    """One warning line per file whose model covers some joints poorly
+    (:func:`mocap_clean.glossary.poor_coverage_advice`), files relative to their shared folder."""
+    warn = coverage_warnings(summary)
+    if not len(warn):
+        return []
+    folder = _common_folder([str(f) for f in dict.fromkeys(summary["file"])])
+    n_joints = summary.groupby("file", sort=False)["joint"].size()
+    lines = []
+    for file, rows in warn.groupby("file", sort=False):
+        rows = rows.sort_values("invalid_share", ascending=False, kind="stable")
+        shares = list(zip(rows["joint"], rows["invalid_share"], strict=True))
+        lines.append(
+            glossary.poor_coverage_advice(_relative(file, folder), shares, int(n_joints[file]))
+        )
+    return lines
 
 
 # ------------------------------------------------------------------------------------ parquet
@@ -572,8 +584,8 @@ _JOINT_COLUMNS = ("tested", "valid", "invalid", "corrected", "unresolved", "nove
 #: follow from the others, then the rare kinds; tested, invalid, corrected, unresolved and
 #: novel always stay
 _DROP_ORDER = ("valid", "frames", "one_sided", "gaps", "novel_corrected", "max_correction_deg")
-#: the narrowest a folding file column is made before columns are dropped for it
-_MIN_FILE_WIDTH = 16
+#: the longest file name kept whole by dropping columns (longer ones fold)
+_MAX_FILE_WIDTH = 32
 
 
 def _cell_text(column: str, value: Any) -> str:
@@ -598,8 +610,8 @@ def _fit_columns(
     for c in shown:
         widths[c] = max(widths[c], *(len(h) for h in _HEADERS[c].split("\n")))
     name_width = max(_plain_len(n) for n in [*names, first])
-    if first == "file":
-        name_width = min(name_width, _MIN_FILE_WIDTH)
+    if first == "file":  # columns go before a file name folds, down to a width
+        name_width = min(name_width, _MAX_FILE_WIDTH)
 
     def total() -> int:  # one space between columns
         return name_width + sum(widths[c] + 1 for c in shown)
@@ -721,20 +733,8 @@ def _evidence_lines(summary: pd.DataFrame) -> list[str]:
 
 
 def _coverage_lines(summary: pd.DataFrame) -> list[str]:
-    """The joints the model covers poorly, one line each, and what to do."""
-    warn = coverage_warnings(summary)
-    if not len(warn):
-        return []
-    share = f"{glossary.POOR_COVERAGE_SHARE:.0%}"
-    lines = [f"Poor coverage: more than {share} of these joints' tested cells are invalid:"]
-    folder = _common_folder([str(f) for f in dict.fromkeys(summary["file"])])
-    for r in warn.itertuples(index=False):
-        lines.append(
-            f"  {_relative(r.file, folder)}: {r.joint}: {r.invalid_share:.0%} of "
-            f"{r.tested} cells ({r.novel} novel)"
-        )
-    lines.append("  The model covers this motion poorly: train on takes that include it.")
-    return lines
+    """The files whose model covers some joints poorly, one line each, and what to do."""
+    return [f"Poor coverage: {line}." for line in coverage_messages(summary)]
 
 
 def _legend(summary: pd.DataFrame, shown: set[str], dropped: set[str]) -> list[str]:
