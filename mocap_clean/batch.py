@@ -354,6 +354,9 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         models = _worker_models(task.model_dir, task.model_hash)
+        progress = _joint_progress(task.label)
+        if progress is not None:
+            progress(0, 0, "reading")
         motion = read_motion(task.input, **dict(task.read_options))
         joints = list(task.joints) if task.joints is not None else None
         result = clean(
@@ -363,7 +366,7 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
             joints=joints,
             file=task.label,
             novel=task.novel,
-            progress=_joint_progress(task.label),
+            progress=progress,
         )
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)

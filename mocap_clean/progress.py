@@ -83,15 +83,19 @@ class FileProgress:
             self.bar.update(self.task, completed=completed, file=Path(file).name)
 
     def joint(self, file: str, done: int, total: int, joint: str) -> None:
-        """``done`` of ``total`` joints of ``file`` cleaned, the last one ``joint``."""
-        if self.bar is None or total <= 0:
+        """``done`` of ``total`` joints of ``file`` cleaned, the last one ``joint``; with
+        ``total`` 0, ``joint`` names the step the file is at (e.g. reading)."""
+        if self.bar is None:
             return
         with self._lock:
             if file in self._finished:
                 return
-            self._partial[file] = min(done / total, 1.0)
+            if total > 0:
+                self._partial[file] = min(done / total, 1.0)
+                label = f"{Path(file).name}: {joint} ({done}/{total} joints)"
+            else:
+                label = f"{Path(file).name}: {joint}"
             completed = self._done + sum(self._partial.values())
-            label = f"{Path(file).name}: {joint} ({done}/{total} joints)"
             self.bar.update(self.task, completed=completed, file=label)
 
     def __exit__(self, *exc: object) -> None:
