@@ -40,10 +40,12 @@ POOR_COVERAGE_SHARE = 0.20
 #: the tables and the closing line use).
 TERMS: dict[str, str] = {
     "cell": "One joint in one frame.",
+    "cells": "The cells of a row: its frames for one joint, frames × joints for a file "
+    "(= tested + gaps).",
     "file": "The input file, as given or relative to the input folder.",
     "joint": "The joint's name in the model.",
     "frame": "Frame index in the take, from 0.",
-    "frames": "Frames of the take (for a joint: its cells, = tested + gaps).",
+    "frames": "Frames of the take (for one joint of one file: its cells, = tested + gaps).",
     "gaps": "Cells with no data in the file (a gap); never tested, never filled.",
     "gap": "The cell has no data in the file; never tested, never filled.",
     "tested": "Cells with data, tested against the joint's model (= valid + invalid).",
@@ -101,9 +103,10 @@ SHORT: dict[str, str] = {
     "max_correction_deg": "max°: the largest correction, in degrees",
 }
 
-#: The identities every summary row and total satisfies (the counts' names of :data:`TERMS`).
+#: The identities every summary row and total satisfies (the counts' names of :data:`TERMS`);
+#: the cells of a row are ``frames`` (one joint) or ``frames × joints`` (a file's row).
 IDENTITIES: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("frames", ("tested", "gaps")),
+    ("cells", ("tested", "gaps")),
     ("tested", ("valid", "invalid")),
     ("invalid", ("corrected", "unresolved", "novel_left")),
 )
@@ -188,8 +191,11 @@ def poor_coverage_advice(
 
 def check_counts(row: Mapping[str, Any]) -> list[str]:
     """The identities and parts of the glossary that ``row`` (counts by name) breaks, as text;
-    empty when all hold. Counts the row lacks are not checked."""
+    empty when all hold. Counts the row lacks are not checked; its cells are ``frames``, times
+    ``joints`` when it has that count (a file's row)."""
     broken = []
+    if "cells" not in row and "frames" in row:
+        row = {**row, "cells": int(row["frames"]) * int(row.get("joints", 1))}
     for whole, parts in IDENTITIES:
         if whole in row and all(p in row for p in parts):
             total = sum(int(row[p]) for p in parts)
