@@ -162,6 +162,15 @@ def test_joint_subset(models):
         clean(m, models, joints=["Root"])
 
 
+def test_progress_is_called_after_every_joint_and_changes_nothing(models):
+    m = corrupt(synth(100, 5), {1: slice(10, 12)})
+    calls = []
+    result = clean(m, models, progress=lambda *a: calls.append(a))
+    names = list(result.frames.joint.unique())
+    assert calls == [(k + 1, len(names), name) for k, name in enumerate(names)]
+    pd.testing.assert_frame_equal(result.frames, clean(m, models).frames)
+
+
 def test_aliases_rename_joints_of_the_take(models):
     m = corrupt(synth(100, 7), {2: slice(30, 35)})
     names = ["Root", "Thigh", "Knee", "Foot"]

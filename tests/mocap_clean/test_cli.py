@@ -354,11 +354,13 @@ def _counts_equal(out: Path, report_json: dict) -> pd.DataFrame:
         "frames": pd.Series(True, index=frames.index),
         "tested": ~frames["gap"],
         "gaps": frames["gap"],
+        "valid": frames["valid"],
         "invalid": ~frames["valid"] & ~frames["gap"],
         "corrected": frames["corrected"],
         "unresolved": frames["unresolved"],
         "novel": frames["novel"],
         "novel_corrected": frames["novel"] & frames["corrected"],
+        "novel_left": frames["novel"] & ~frames["corrected"] & ~frames["unresolved"],
         "one_sided": frames["one_sided"],
     }
     keys = [frames["file"], frames["joint"]]
@@ -507,6 +509,35 @@ def test_readme_first_command(tmp_path: Path, monkeypatch) -> None:
     data = json.loads(again.stdout)
     assert data["train"]["status"] == "up to date"
     assert data["clean"]["skipped"] == len(manifest)
+
+
+def test_report_on_a_folder_holding_only_an_old_frames_table(tmp_path: Path) -> None:
+    from mocap_clean.cleanup import FRAMES_DTYPES
+
+    n = 6
+    frames = pd.DataFrame(
+        {
+            "file": ["take.bvh"] * n, "frame": range(n), "joint": ["Knee"] * n,
+            "gap": [True] + [False] * 5, "distance": [float("nan"), 1, 1, 9, 9, 1],
+            "threshold": [5.0] * n, "valid": [False, True, True, False, False, True],
+            "corrected": [False, False, False, True, True, False], "unresolved": [False] * n,
+            "correction_deg": [float("nan"), 0, 0, 12.5, 30.0, 0], "halvings": [0] * n,
+        }
+    )  # fmt: skip
+    assert set(frames.columns) == set(FRAMES_DTYPES) - {"novel", "one_sided"}  # before them
+    old = tmp_path / "old"
+    old.mkdir()
+    frames.to_parquet(old / "frames.parquet")
+    result = invoke("report", old, "--json")
+    assert result.exit_code == 0, result.output
+    (row,) = json.loads(result.stdout)["files"]
+    assert (row["tested"], row["invalid"], row["corrected"], row["novel"]) == (5, 2, 2, 0)
+    assert row["max_correction_deg"] == 30.0
+    human = invoke("report", old)
+    assert human.exit_code == 0 and "take.bvh" in human.stdout
+    frames.drop(columns=["halvings"]).to_parquet(old / "frames.parquet")
+    line = _error_line(invoke("report", old))
+    assert "frames.parquet: not a frames table this version reads: no column halvings" in line
 
 
 def test_run_errors_and_dry_run(tmp_path: Path) -> None:
