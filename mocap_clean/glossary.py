@@ -56,8 +56,9 @@ TERMS: dict[str, str] = {
     "and novel cells with --novel correct).",
     "unresolved": "Invalid cells whose correction still fails the test: nothing written, the cell "
     "keeps its value (exit code 1).",
-    "novel": "Invalid cells of smooth motion outside the learned region (no jump in or out): new "
-    "motion the training did not show, not a glitch (a part of invalid).",
+    "novel": "Invalid cells outside the learned region that are not a glitch: smooth motion, or "
+    "a stretch still outside once its jumps are removed; new motion the training did not show "
+    "(a part of invalid; the paper method, without temporal evidence, has none).",
     "novel_corrected": "Novel cells corrected as asked (--novel correct); also counted in "
     "corrected.",
     "novel_left": "Novel cells left as they are: neither corrected nor unresolved.",
