@@ -732,9 +732,16 @@ def _evidence_lines(summary: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _coverage_lines(summary: pd.DataFrame) -> list[str]:
-    """The files whose model covers some joints poorly, one line each, and what to do."""
-    return [f"Poor coverage: {line}." for line in coverage_messages(summary)]
+def _coverage_lines(summary: pd.DataFrame, most: int = 10) -> list[str]:
+    """The files whose model covers some joints poorly, one line each (``most`` of them), and
+    what to do."""
+    lines = [f"Poor coverage: {line}." for line in coverage_messages(summary)]
+    if len(lines) > most:
+        more = len(lines) - most
+        files = "file" if more == 1 else "files"
+        tail = f"Poor coverage: {more} more {files} (poor_coverage in summary.parquet)."
+        lines = [*lines[:most], tail]
+    return lines
 
 
 def _legend(summary: pd.DataFrame, shown: set[str], dropped: set[str]) -> list[str]:

@@ -160,6 +160,18 @@ def test_poor_coverage_in_the_printed_report(tmp_path) -> None:
     assert "Joint0 50%" in flat and "train on takes that include such motion" in flat
 
 
+def test_the_report_names_ten_poorly_covered_files_and_counts_the_others(tmp_path) -> None:
+    parts = [_frames(f"/takes/t{k:02d}.bvh", "Knee", 10, novel_left=range(5)) for k in range(12)]
+    summary = summarize(pd.concat(parts, ignore_index=True))
+    assert len(coverage_messages(summary)) == 12  # stderr gets every file
+    write_table_parquet(summary, tmp_path / "summary.parquet", kind="summary")
+    console = Console(record=True, width=80)
+    print_summary(tmp_path, console)
+    flat = " ".join(console.export_text().split())
+    assert flat.count("Poor coverage: t") == 10
+    assert "Poor coverage: 2 more files (poor_coverage in summary.parquet)." in flat
+
+
 def _train_and_clean(tmp_path: Path, train: Path, takes: list[Path]) -> tuple[object, Path]:
     model = tmp_path / "model"
     result = runner.invoke(
