@@ -29,7 +29,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,9 @@ from .reports import (
     STATUS_PLANNED,
     STATUS_SKIPPED,
     SUMMARY_COLUMNS,
+    count_rows,
+    coverage_messages,
+    coverage_warnings,
     pandas_dtypes,
     summarize,
     write_table_parquet,
@@ -193,9 +196,28 @@ class BatchResult:
         failed = self.manifest[self.manifest["status"] == STATUS_FAILED]
         return list(zip(failed["file"], failed["error"], strict=True))
 
+    @property
+    def poor_coverage(self) -> pd.DataFrame:
+        """The (file, joint) pairs the model covers poorly
+        (:func:`mocap_clean.reports.coverage_warnings`)."""
+        return coverage_warnings(self.summary)
+
+    @property
+    def poor_coverage_messages(self) -> list[str]:
+        """One warning line per file the model covers poorly at some joints."""
+        return coverage_messages(self.summary)
+
+    def counts(self, by: str) -> list[dict[str, Any]]:
+        """Cell counts and the largest correction per ``"file"`` or per ``"joint"``
+        (:func:`mocap_clean.reports.count_rows`), as records."""
+        if not len(self.summary):
+            return []
+        return count_rows(self.summary, by).reset_index().to_dict(orient="records")
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description (the CLI's ``--json`` output)."""
         rows = self.manifest.astype(object).where(self.manifest.notna(), None)
+        warn = self.poor_coverage
         return {
             "out_dir": str(self.out_dir),
             "dry_run": self.dry_run,
@@ -212,6 +234,12 @@ class BatchResult:
             "glitch_corrected_cells": self.n_glitches_corrected,
             "one_sided_cells": self.n_one_sided,
             "replaced": list(self.replaced),
+            "largest_correction_deg": float(self.summary["max_correction_deg"].max())
+            if len(self.summary)
+            else 0.0,
+            "per_file": self.counts("file"),
+            "per_joint": self.counts("joint"),
+            "poor_coverage": warn.to_dict(orient="records"),
             "seconds": round(self.seconds, 3),
             "exit_code": self.exit_code,
             "manifest": rows.to_dict(orient="records"),
@@ -276,6 +304,8 @@ class _Task:
 
 _WORKER_LOCK = threading.Lock()
 _WORKER_MODELS: dict[tuple[str, str], Any] = {}
+#: where this worker process sends its per-joint progress (a process-pool queue), if anywhere
+_WORKER_PROGRESS: Any = None
 
 
 def _worker_models(model_dir: str, model_hash: str) -> Any:
@@ -295,8 +325,11 @@ def _worker_models(model_dir: str, model_hash: str) -> Any:
         return models
 
 
-def _init_worker(model_dir: str, model_hash: str) -> None:
-    """Process-pool initializer: limit threads, import the stack and load the model once."""
+def _init_worker(model_dir: str, model_hash: str, progress: Any = None) -> None:
+    """Process-pool initializer: limit threads, import the stack and load the model once;
+    ``progress`` is the queue the parent's bar reads the per-joint progress from."""
+    global _WORKER_PROGRESS
+    _WORKER_PROGRESS = progress
     limit_threads()
     # A model that fails to load here is reported per file by the task (an initializer that
     # raises would break the whole pool instead).
@@ -351,6 +384,9 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         models = _worker_models(task.model_dir, task.model_hash)
+        progress = _joint_progress(task.label)
+        if progress is not None:
+            progress(0, 0, "reading")
         motion = read_motion(task.input, **dict(task.read_options))
         joints = list(task.joints) if task.joints is not None else None
         result = clean(
@@ -362,6 +398,7 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
             novel=task.novel,
             frames=task.frames,
             aliases=dict(task.aliases) or None,
+            progress=progress,
         )
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
@@ -382,6 +419,19 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
         }
     row = _manifest_row(task, STATUS_CLEANED, None, time.perf_counter() - t0)
     return {"index": task.index, "row": row, "frames": frames, "coverage": coverage}
+
+
+def _joint_progress(label: str) -> Callable[[int, int, str], None] | None:
+    """The per-joint callback of one file, sending to the parent's bar (None without one)."""
+    queue = _WORKER_PROGRESS
+    if queue is None:
+        return None
+
+    def send(done: int, total: int, joint: str) -> None:
+        with contextlib.suppress(Exception):  # progress must never fail a file
+            queue.put_nowait((label, done, total, joint))
+
+    return send
 
 
 # The task function the executors run; tests swap it for one that crashes its worker.
@@ -791,13 +841,16 @@ def _run_plan(
         bar.advance(result["row"]["file"])
 
     engine, workers, scheduler, model_dir, model_hash = engine_args
-    with FileProgress(progress, len(plan.tasks), "cleaning") as bar:
+    with (
+        FileProgress(progress, len(plan.tasks), "cleaning") as bar,
+        _joint_updates(bar, engine) as queue,
+    ):
         runner = make_engine(
             engine,
             workers,
             scheduler,
             initializer=_init_worker,
-            initargs=(model_dir, model_hash),
+            initargs=(model_dir, model_hash, queue),
             max_tasks_per_child=max_tasks_per_child,
         )
         try:
@@ -805,6 +858,54 @@ def _run_plan(
                 run_tasks(runner, _TASK, plan.tasks, on_result, _failed)
         finally:
             runner.close()
+
+
+@contextlib.contextmanager
+def _joint_updates(bar: FileProgress, engine: str) -> Iterator[Any]:
+    """A queue the pool's workers send per-joint progress to, read into ``bar`` by a thread
+    while the block runs; None when no bar is shown or the engine is not a local pool."""
+    if not bar.active or engine != Engine.PROCESS:
+        yield None
+        return
+    import multiprocessing
+    import queue as queues
+
+    q = multiprocessing.get_context("spawn").Queue()
+    stop = threading.Event()
+
+    def read() -> None:
+        while not stop.is_set():
+            try:
+                label, done, total, joint = q.get(timeout=0.1)
+            except queues.Empty:
+                continue
+            except (EOFError, OSError, ValueError):  # the queue broke with a dying worker
+                return
+            bar.joint(label, done, total, joint)
+
+    reader = threading.Thread(target=read, name="joint-progress", daemon=True)
+    reader.start()
+    try:
+        yield q
+    finally:
+        stop.set()
+        reader.join()
+        q.close()
+        q.cancel_join_thread()
+
+
+def _current_summary(old: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:
+    """An earlier run's summary rows with this version's columns: counted again from its frames
+    when it lacks some (the node coverage, which the frames do not hold, is kept)."""
+    if all(c in old.columns for c in SUMMARY_COLUMNS):
+        return old
+    if any(c not in frames.columns for c in FRAMES_COLUMNS):
+        return old
+    coverage: dict[str, dict[str, float]] = {}
+    if "node_coverage" in old.columns:
+        for f, j, v in zip(old["file"], old["joint"], old["node_coverage"], strict=True):
+            coverage.setdefault(str(f), {})[str(j)] = float(v)
+    return summarize(frames, coverage)
 
 
 def _report_tables(plan: _Plan, parts: _Collected, out_dir: Path) -> tuple[pd.DataFrame, ...]:
@@ -817,6 +918,8 @@ def _report_tables(plan: _Plan, parts: _Collected, out_dir: Path) -> tuple[pd.Da
         old_summary = _previous_rows(out_dir, "summary", plan.skipped_labels)
         if old_frames is not None:
             by_label_f = dict(tuple(old_frames.groupby("file", sort=False)))
+        if old_summary is not None and old_frames is not None:
+            old_summary = _current_summary(old_summary, old_frames)
         if old_summary is not None:
             by_label_s = dict(tuple(old_summary.groupby("file", sort=False)))
     new_summary: dict[str, pd.DataFrame] = {}

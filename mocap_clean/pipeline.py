@@ -122,6 +122,8 @@ class TrainResult:
                     "threshold_deg": round(float(jm.threshold_deg), 6),
                     "training_frames": jm.summary.get("training_frames"),
                     "patterns": jm.summary.get("patterns"),
+                    "epochs": jm.summary.get("epochs"),
+                    "converged": jm.summary.get("converged"),
                 }
         return {
             "model": str(self.model_dir),
@@ -789,6 +791,8 @@ def run_pipeline(
             f"{b.count(STATUS_PLANNED)} planned; "
             f"{b.n_corrected} cells corrected, {b.n_unresolved} unresolved"
         )
+        for line in b.poor_coverage_messages:
+            say(f"warning: {line}")
     if pipe.report is not None and pipe.clean is not None and not dry_run:
         if console is not None:
             print_summary(pipe.clean.out, console)
