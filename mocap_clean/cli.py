@@ -513,9 +513,12 @@ def _print_batch(result: Any, console: Any) -> None:
         f"{info['unresolved_cells']} unresolved ({result.seconds:.1f} s)"
     )
     if result.replaced:
+        names = ", ".join(result.replaced[:3]) + (", ..." if len(result.replaced) > 3 else "")
         console.print(
-            f"replaced {_plural(len(result.replaced), 'cleaned file')} and the reports of an "
-            "earlier clean with another model or settings (--overwrite)"
+            f"replaced {_plural(len(result.replaced), 'cleaned file')} ({names}) and the reports "
+            "of an earlier clean with another model or settings (--overwrite)",
+            markup=False,
+            highlight=False,
         )
     console.print(f"reports in {result.out_dir} (mocap-clean report {result.out_dir})")
     console.print(_outcome_line(result), markup=False, highlight=False)
