@@ -256,9 +256,9 @@ def test_clean_failed_files_exit_1(tmp_path: Path, model: Path, takes: Path) -> 
 def test_clean_skeleton_mismatch_names_the_joints(tmp_path: Path, model: Path) -> None:
     cmu = shared_file("bvh", "cmu_12_01_walk.bvh")
     result = invoke("clean", cmu, "--model", model, "--out", tmp_path / "o", "--workers", "1")
-    assert result.exit_code == 1
-    (line,) = [ln for ln in result.stderr.splitlines() if ln.startswith("failed: ")]
-    assert "cmu_12_01_walk.bvh" in line and "skeleton" in line
+    assert result.exit_code == 2  # the only file failed for its content: bad input
+    (line,) = [ln for ln in result.stderr.splitlines() if ln.startswith("error: ")]
+    assert "cmu_12_01_walk.bvh" in line and "another skeleton" in line and "joints differ" in line
 
 
 def test_clean_usage_errors(tmp_path: Path, model: Path, takes: Path) -> None:
