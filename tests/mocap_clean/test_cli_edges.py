@@ -138,11 +138,6 @@ def other_model(bad: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) 
 
 
 # ------------------------------------------------------------------ every bad input, one line
-C3D_READER = pytest.mark.xfail(
-    reason="the C3D reader does not yet refuse non-rotation matrices with a MocapError",
-    strict=False,
-)
-
 Args = Callable[[dict[str, Path], Path, Path, Path], list]
 
 # (id, arguments from (bad inputs, model, model of another skeleton, a fresh folder), exit code,
@@ -225,8 +220,7 @@ READER_CASES: list[tuple[str, Args, int, str]] = [
 
 @pytest.mark.parametrize(
     ("args", "code", "text"),
-    [pytest.param(a, c, x, id=i) for i, a, c, x in CASES]
-    + [pytest.param(a, c, x, id=i, marks=C3D_READER) for i, a, c, x in READER_CASES],
+    [pytest.param(a, c, x, id=i) for i, a, c, x in [*CASES, *READER_CASES]],
 )
 def test_bad_input_gives_one_line_and_exit_2(
     bad: dict[str, Path],
