@@ -445,26 +445,36 @@ def report(
         Path | None,
         typer.Option("--model", help="The model used, to draw the learned region in the plots."),
     ] = None,
+    html_page: Annotated[
+        bool,
+        typer.Option(
+            "--html",
+            help="Write OUT_DIR/report.html: tables, warnings, plots and a skeleton viewer of "
+            "each take, in one file that opens offline.",
+        ),
+    ] = False,
     json_out: JsonFlag = False,
 ) -> None:
-    """Summarise the reports of an output folder (and plot them with --plots)."""
-    from .reports import (
-        STATUS_FAILED,
-        count_rows,
-        plot_reports,
-        print_summary,
-        read_reports,
-        summarize,
-    )
+    """Summarise the reports of an output folder (plots with --plots, a web page with --html)."""
+    from .reports import STATUS_FAILED, count_rows, print_summary, read_reports, summarize
 
     tables = read_reports(out_dir)
     written: list[Path] = []
+    not_drawn: list[str] = []
     if plots is not None:
+        from .plots import plot_reports
+
         try:
             import matplotlib  # noqa: F401
         except ImportError:
             raise ConfigError("--plots needs matplotlib: pip install 'mocap-clean[plot]'") from None
-        written = plot_reports(out_dir, plots, models=model, overwrite=True, reports=tables)
+        plotted = plot_reports(out_dir, plots, models=model, overwrite=True, reports=tables)
+        written, not_drawn = plotted.written, plotted.lines()
+    page: Path | None = None
+    if html_page:
+        from .html_report import write_html_report
+
+        page = write_html_report(out_dir, models=model, reports=tables)
     manifest = tables.get("manifest")
     frames = tables.get("frames")
     failed = int((manifest["status"] == STATUS_FAILED).sum()) if manifest is not None else 0
@@ -489,13 +499,19 @@ def report(
                 "summary": [] if summary is None else summary.to_dict(orient="records"),
                 "manifest": [] if manifest is None else manifest.to_dict(orient="records"),
                 "plots": [str(p) for p in written],
+                "not_drawn": not_drawn,
+                "html": None if page is None else str(page),
             }
         )
     else:
         console = _stdout_console()
         print_summary(out_dir, console, reports=tables)
         if plots is not None:
-            console.print(f"{len(written)} plots in {plots}")
+            for line in not_drawn:
+                console.print(line, markup=False, highlight=False)
+            console.print(f"{len(written)} plots in {plots}", markup=False, highlight=False)
+        if page is not None:
+            console.print(f"report page: {page}", markup=False, highlight=False)
     raise typer.Exit(EXIT_FAILED if (failed or unresolved) else EXIT_OK)
 
 

@@ -36,6 +36,7 @@ pipeline does at least one of train and clean)::
     [report]
     plots = false                   # true: PNG plots (needs the plot extra)
     plots_dir = "../out/plots"      # default <out>/plots
+    html = false                    # true: <out>/report.html (tables, plots, skeleton viewer)
 
 :func:`train_model` is the training step on its own (the CLI's ``train`` command calls it).
 """
@@ -55,13 +56,15 @@ from typing import Any, NoReturn
 from .batch import ENGINES, BatchResult, clean_batch
 from .cleanup import NOVEL_MODES
 from .errors import ConfigError, ModelError
+from .html_report import write_html_report
 from .io import READERS, normalise_read_options, read_motion
 from .io.atomic import check_not_input
 from .io.discovery import InputFile, discover_inputs
 from .io.hashing import file_sha256
 from .models import MANIFEST_NAME, METHODS, ModelSet, build_map, canonical_method
+from .plots import plot_reports
 from .progress import FileProgress, JointProgress
-from .reports import STATUS_CLEANED, STATUS_PLANNED, STATUS_SKIPPED, plot_reports, print_summary
+from .reports import STATUS_CLEANED, STATUS_PLANNED, STATUS_SKIPPED, print_summary
 
 __all__ = [
     "CleanStep",
@@ -379,6 +382,7 @@ class CleanStep:
 class ReportStep:
     plots: bool = False
     plots_dir: Path | None = None
+    html: bool = False
 
 
 @dataclass
@@ -594,6 +598,7 @@ def _report_section(p: Path, data: Any, clean: CleanStep | None) -> ReportStep:
     report = ReportStep(
         plots=r.boolean("plots", False),
         plots_dir=_rel(plots_dir) if plots_dir is not None else None,
+        html=r.boolean("html", False),
     )
     r.done()
     return report
@@ -608,6 +613,7 @@ class PipelineResult:
     train: TrainResult | None = None
     clean: BatchResult | None = None
     plots: list[Path] = field(default_factory=list)
+    html: Path | None = None
     planned_files: list[str] = field(default_factory=list)
 
     @property
@@ -622,6 +628,7 @@ class PipelineResult:
             "train": None if self.train is None else self.train.to_dict(),
             "clean": None if self.clean is None else self.clean.to_dict(),
             "plots": [str(p) for p in self.plots],
+            "html": None if self.html is None else str(self.html),
             "planned_files": self.planned_files,
             "exit_code": self.exit_code,
         }
@@ -731,8 +738,20 @@ def run_pipeline(
                     file=pipe.path,
                 ) from None
             plots_dir = pipe.report.plots_dir or (pipe.clean.out / "plots")
-            result.plots = plot_reports(
-                pipe.clean.out, plots_dir, models=pipe.clean.model, overwrite=True
+            plotted = plot_reports(
+                pipe.clean.out,
+                plots_dir,
+                models=pipe.clean.model,
+                overwrite=True,
+                read_options=pipe.read_options,
             )
+            result.plots = plotted.written
+            for line in plotted.lines():
+                say(line)
             say(f"{len(result.plots)} plots in {plots_dir}")
+        if pipe.report.html:
+            result.html = write_html_report(
+                pipe.clean.out, models=pipe.clean.model, read_options=pipe.read_options
+            )
+            say(f"report page: {result.html}")
     return result

@@ -1,4 +1,5 @@
-"""Reports: the frames / summary / manifest tables as parquet, a rich summary and optional plots.
+"""Reports: the frames / summary / manifest tables as parquet and a rich summary (plots:
+:mod:`mocap_clean.plots`; the web page: :mod:`mocap_clean.html_report`).
 
 Tables are long form (one row per frame × joint, per file × joint, per input file). Parquet files carry
 schema metadata: the tool version, the quaternion convention (``"wxyz, scalar first"``) and the angle
@@ -24,13 +25,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rigidmap import quaternion as Q
-
 from . import __version__
 from .errors import MocapError
-from .io import read_motion
 from .io.atomic import atomic_path
-from .models import ModelSet
 
 __all__ = [
     "FRAMES_COLUMNS",
@@ -46,7 +43,6 @@ __all__ = [
     "SUMMARY_COLUMNS",
     "SUMMARY_COUNTS",
     "count_rows",
-    "plot_reports",
     "print_summary",
     "read_reports",
     "summarize",
@@ -534,199 +530,3 @@ def _failed_table(failed: pd.DataFrame) -> Any:
     for f, e in zip(failed["file"], failed["error"], strict=True):
         t.add_row(str(f), str(e))
     return t
-
-
-# ---------------------------------------------------------------------------------- plotting
-def _bone_direction(motion: Any, j: int) -> np.ndarray:
-    """Rest direction of joint ``j``'s bone in its own frame: the first child's (or End Site's)
-    offset, else +Y."""
-    if motion is not None:
-        offsets = np.asarray(motion.offsets, dtype=np.float64)
-        for c in np.flatnonzero(np.asarray(motion.parents) == j):
-            n = np.linalg.norm(offsets[c])
-            if n > 1e-9:
-                return offsets[c] / n
-        end = motion.end_sites.get(j) if motion.end_sites else None
-        if end is not None and np.linalg.norm(end) > 1e-9:
-            return np.asarray(end, dtype=np.float64) / np.linalg.norm(end)
-    return np.array([0.0, 1.0, 0.0])
-
-
-def _lambert(v: np.ndarray, center: np.ndarray) -> np.ndarray:
-    """Lambert azimuthal equal-area projection of unit vectors ``(n, 3)`` about ``center`` (disk r ≤ 2)."""
-    c = center / np.linalg.norm(center)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(c, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(c, e1)
-    k = np.sqrt(2.0 / np.maximum(1.0 + v @ c, 1e-12))
-    return np.stack([k * (v @ e1), k * (v @ e2)], axis=-1)
-
-
-def _as_motion_map(motions: Any, files: Sequence[str]) -> dict[str, Any]:
-    if motions is None:
-        out = {}
-        for f in files:
-            if Path(f).is_file():
-                try:
-                    out[f] = read_motion(f)
-                except MocapError:
-                    continue
-        return out
-    if isinstance(motions, Mapping):
-        return dict(motions)
-    return {m.name: m for m in motions}
-
-
-def _sphere_panel(
-    fig: Any,
-    joint: str,
-    jm: Any,
-    jh: pd.DataFrame,
-    motion_map: Mapping[str, Any],
-    stride: Any,
-) -> None:
-    """The right panel of a joint's figure: the learned region and the corrected frames before
-    and after correction, as bone directions on an equal-area projection about the region."""
-    bx = fig.add_subplot(1, 2, 2)
-    m0 = next(iter(motion_map.values()), None)
-    j0 = m0.joint_index(joint) if m0 is not None else jm.index
-    bone = _bone_direction(m0, j0)
-    region = Q.rotate(np.asarray(jm.map.weights_), bone)
-    center = Q.rotate(jm.reference, bone)
-    p = _lambert(stride(region), center)
-    bx.plot(p[:, 0], p[:, 1], ".", color="0.6", ms=2, label="learned (map weights)")
-    before, after = [], []
-    for f in dict.fromkeys(jh["file"]):
-        m = motion_map.get(f)
-        if m is None:
-            continue
-        rows = jh[(jh["file"] == f) & jh["corrected"]]
-        fr = rows["frame"].to_numpy(np.int64)
-        fr = fr[fr < m.n_frames]
-        if not len(fr):
-            continue
-        x = jm.align(m.quaternions[fr, m.joint_index(joint)])
-        h = int(rows["halvings"].max()) if len(rows) else 20
-        res = jm.map.correct(x, halvings=max(h, 1))
-        before.append(Q.rotate(x, bone))
-        after.append(Q.rotate(np.asarray(res.quaternions), bone))
-    if before:
-        b = _lambert(stride(np.concatenate(before)), center)
-        a = _lambert(stride(np.concatenate(after)), center)
-        bx.plot(b[:, 0], b[:, 1], ".", color="tab:red", ms=3, label="before correction")
-        bx.plot(a[:, 0], a[:, 1], ".", color="tab:green", ms=3, label="after correction")
-    t = np.linspace(0, 2 * np.pi, 256)
-    bx.plot(2 * np.cos(t), 2 * np.sin(t), "k-", lw=0.5)
-    bx.set_aspect("equal")
-    bx.set_xlim(-2.05, 2.05)
-    bx.set_ylim(-2.05, 2.05)
-    bx.set_xticks([])
-    bx.set_yticks([])
-    bx.set_title(f"{joint}: bone direction (equal-area)")
-    bx.legend(fontsize=7, loc="lower right")
-
-
-def plot_reports(
-    out_dir: str | os.PathLike[str],
-    plots_dir: str | os.PathLike[str],
-    *,
-    models: Any = None,
-    motions: Any = None,
-    overwrite: bool = False,
-    max_points: int = 5000,
-    reports: Mapping[str, pd.DataFrame] | None = None,
-) -> list[Path]:
-    """Write one PNG per joint that had corrections (needs the ``plot`` extra: matplotlib).
-
-    Each figure shows the correction angle (degrees) over the frames of every file and, when
-    ``models`` is given, the learned region against the corrected frames as bone directions (the
-    joint's rest bone direction — first child's offset, else +Y — rotated by the joint rotation) on a
-    Lambert azimuthal equal-area projection centred on the region: the map's weights (grey), the
-    corrected frames before (red) and after (green) correction.
-
-    Parameters
-    ----------
-    out_dir : path-like
-        Folder holding ``frames.parquet`` (and ``manifest.parquet``).
-    plots_dir : path-like
-        Where the PNGs go (created if missing).
-    models : ModelSet or path-like, optional
-        The model used for cleaning; without it only the correction panel is drawn.
-    motions : sequence of Motion or mapping of file label to Motion, optional
-        The original (uncleaned) inputs, matched to the ``file`` column by key or ``motion.name``.
-        Default: the files named in the reports that exist on disk are read.
-    overwrite : bool
-        Replace existing PNGs.
-    max_points : int
-        At most this many points per scatter layer (evenly strided).
-    reports : mapping of str to DataFrame, optional
-        The tables of ``out_dir`` when the caller has already read them (:func:`read_reports`).
-
-    Returns
-    -------
-    list of Path
-        The PNGs written.
-
-    Raises
-    ------
-    MocapError
-        If matplotlib is not installed, or the reports are missing.
-    """
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:
-        raise MocapError(
-            "plots need matplotlib: install the plot extra (pip install 'mocap-clean[plot]')"
-        ) from None
-    if reports is None:
-        reports = read_reports(out_dir)
-    if "frames" not in reports:
-        raise MocapError("no frames.parquet: nothing to plot", file=out_dir)
-    frames = reports["frames"]
-    if models is not None and not isinstance(models, ModelSet):
-        models = ModelSet.load(models)
-    out = Path(plots_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    hit = frames[frames["corrected"] | frames["unresolved"]]
-    joints = list(dict.fromkeys(hit["joint"]))
-    files = list(dict.fromkeys(frames["file"]))
-    motion_map = _as_motion_map(motions, files) if models is not None else {}
-
-    def stride(a: np.ndarray) -> np.ndarray:
-        return a[:: max(1, math.ceil(len(a) / max_points))]
-
-    written: list[Path] = []
-    for joint in joints:
-        sphere = models is not None and joint in models
-        fig = Figure(figsize=(11 if sphere else 7, 4.5))
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot(1, 2 if sphere else 1, 1)
-        jh = hit[hit["joint"] == joint]
-        for f in dict.fromkeys(jh["file"]):
-            rows = jh[jh["file"] == f]
-            ok = rows["corrected"].to_numpy(bool)
-            ax.plot(
-                rows["frame"].to_numpy()[ok],
-                rows["correction_deg"].to_numpy()[ok],
-                ".",
-                ms=3,
-                label=Path(f).name,
-            )
-            if (~ok).any():
-                ax.plot(rows["frame"].to_numpy()[~ok], np.zeros(int((~ok).sum())), "kx", ms=4)
-        ax.set_xlabel("frame")
-        ax.set_ylabel("correction (degrees)")
-        ax.set_title(f"{joint}: corrections (x = unresolved)")
-        if len(set(jh["file"])) <= 8:
-            ax.legend(fontsize=7)
-        if sphere:
-            _sphere_panel(fig, joint, models[joint], jh, motion_map, stride)
-        fig.tight_layout()
-        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in joint)
-        target = out / f"{safe}.png"
-        with atomic_path(target, overwrite=overwrite) as tmp:
-            fig.savefig(tmp, format="png", dpi=100)
-        written.append(target)
-    return written

@@ -1,10 +1,9 @@
-"""Report tables: summary counts, parquet schema and metadata (pandas, pyarrow, duckdb), printing, plots."""
+"""Report tables: summary counts, parquet schema and metadata (pandas, pyarrow, duckdb), printing."""
 
 from __future__ import annotations
 
 import json
 import re
-import sys
 
 import numpy as np
 import pandas as pd
@@ -12,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 from rich.console import Console
 
-from mocap_clean import MocapError, Motion, __version__
+from mocap_clean import MocapError, __version__
 from mocap_clean.cleanup import FRAMES_DTYPES
 from mocap_clean.reports import (
     FRAMES_COLUMNS,
@@ -20,14 +19,12 @@ from mocap_clean.reports import (
     SUMMARY_COLUMNS,
     SUMMARY_COUNTS,
     count_rows,
-    plot_reports,
     print_summary,
     read_reports,
     report_metadata,
     summarize,
     write_table_parquet,
 )
-from rigidmap import quaternion as Q
 
 
 def _frames(
@@ -358,64 +355,3 @@ def test_print_summary_from_frames_only(tmp_path, frames):
     console = Console(record=True, width=200)
     print_summary(tmp_path, console)
     assert "Knee" in console.export_text()
-
-
-# ---------------------------------------------------------------------------------- plots
-def _swing_motion(n: int, seed: int, path) -> Motion:
-    rng = np.random.default_rng(seed)
-    names = ["Root", "Knee", "Foot"]
-    q = np.empty((n, 3, 4))
-    q[:, 0] = Q.random(n, seed=seed)
-    q[:, 1] = Q.exp_map(np.deg2rad(40.0) * rng.uniform(-1, 1, (n, 3)))
-    q[:, 2] = Q.exp_map(np.deg2rad(10.0) * rng.uniform(-1, 1, (n, 3)))
-    offsets = np.array([[0, 0, 0], [0, 0, 0], [0, -4.0, 0]])
-    return Motion(
-        names,
-        [-1, 0, 1],
-        q,
-        1 / 60,
-        offsets=offsets,
-        end_sites={2: np.array([0, 0, 2.0])},
-        path=path,
-    )
-
-
-def test_plot_reports_writes_pngs(tmp_path):
-    pytest.importorskip("matplotlib")
-    from mocap_clean import ModelSet, clean
-
-    train = _swing_motion(400, 0, tmp_path / "train.bvh")
-    models = ModelSet.train([train], n_jobs=1, n_nodes=200, max_epochs=5, method="paper")
-    test = _swing_motion(200, 1, tmp_path / "test.bvh")
-    q = test.quaternions.copy()
-    q[50:60, 1] = Q.multiply(Q.exp_map([np.pi * 0.8, 0, 0]), q[50:60, 1])
-    test = Motion(
-        test.joint_names, test.parents, q, test.frame_time, offsets=test.offsets, path=test.path
-    )
-    table = clean(test, models).frames
-    assert table.corrected.any()
-    out = tmp_path / "out"
-    out.mkdir()
-    write_table_parquet(table, out / "frames.parquet", kind="frames")
-    pngs = plot_reports(out, tmp_path / "plots", models=models, motions=[test])
-    names = {p.name for p in pngs}
-    assert "Knee.png" in names
-    for p in pngs:
-        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # without a model: the time panel only
-    pngs2 = plot_reports(out, tmp_path / "plots2")
-    assert {p.name for p in pngs2} == names
-    # tables the caller already read plot the same
-    pngs3 = plot_reports(out, tmp_path / "plots3", reports=read_reports(out))
-    assert {p.name for p in pngs3} == names
-    with pytest.raises(MocapError, match="overwrite"):
-        plot_reports(out, tmp_path / "plots2")
-
-
-def test_plot_reports_without_matplotlib(tmp_path, frames, monkeypatch):
-    write_table_parquet(frames, tmp_path / "frames.parquet", kind="frames")
-    monkeypatch.setitem(sys.modules, "matplotlib", None)
-    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
-    monkeypatch.setitem(sys.modules, "matplotlib.backends.backend_agg", None)
-    with pytest.raises(MocapError, match="plot extra"):
-        plot_reports(tmp_path, tmp_path / "plots")
