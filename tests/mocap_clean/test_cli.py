@@ -453,9 +453,15 @@ def test_report_exit_codes_json_and_plots(tmp_path: Path, model: Path, takes: Pa
     assert res.exit_code == result.exit_code, res.output
     pngs = [Path(p) for p in json.loads(res.stdout)["plots"]]
     assert all(p.suffix == ".png" and p.is_file() for p in pngs)
-    # one figure per joint that had corrected or unresolved cells
-    hit = frames.loc[frames["corrected"] | frames["unresolved"], "joint"]
-    assert sorted(p.stem for p in pngs) == sorted(set(hit))
+    # one figure per take and joint with corrected, unresolved or novel cells
+    hit = frames[frames["corrected"] | frames["unresolved"] | frames["novel"]]
+    assert {(p.parent.name, p.stem) for p in pngs} == {
+        (Path(f).name, j) for f, j in zip(hit["file"], hit["joint"], strict=True)
+    }
+    assert all(": not drawn, " in line for line in json.loads(res.stdout)["not_drawn"])
+    page = invoke("report", out, "--html", "--json")
+    assert page.exit_code == result.exit_code, page.output
+    assert Path(json.loads(page.stdout)["html"]) == out / "report.html"
 
 
 @pytest.mark.slow
