@@ -161,6 +161,10 @@ def _joint_figure(
     qa = take.after.quaternions[:, j] if take.after is not None else None
     sb, tb = swing_twist_deg(qb, axis) if qb is not None else (None, None)
     sa, ta = swing_twist_deg(qa, axis) if qa is not None else (None, None)
+    if tb is not None and ta is not None:
+        # Unwrapping cannot tell +180° from −180° (a twist flip): draw the input's twist at the
+        # turn nearest the cleaned track, so the two coincide wherever the rotations do.
+        tb = tb + 360.0 * np.round(np.nan_to_num(ta - tb) / 360.0)
     spans = flag_spans(flags, m.joint_names, joint=j)
     x = np.arange(m.n_frames)
 
@@ -192,11 +196,11 @@ def _joint_figure(
         center = axis
     layers = []
     if region is not None:
-        rs, rt = swing_twist_deg(region, axis)
+        rs, rt = swing_twist_deg(region, axis, unwrap=False)
         layers.append(
             (Q.rotate(region, axis), rs, rt, dict(c=_REGION, s=2, label="learned region"))
         )
-    st = swing_twist_deg(track[ok], axis)
+    st = swing_twist_deg(track[ok], axis, unwrap=False)
     layers.append((dirs, *st, dict(c=_TAKE, s=3, label="this take")))
     for q, colour, label, marker in ((qb, _BEFORE, "flagged, before", "x"),
                                      (qa, _AFTER, "flagged, after", ".")):  # fmt: skip
@@ -204,7 +208,7 @@ def _joint_figure(
             continue
         sel = flagged & np.isfinite(q).all(axis=-1)
         if sel.any():
-            s, t = swing_twist_deg(q[sel], axis)
+            s, t = swing_twist_deg(q[sel], axis, unwrap=False)
             layers.append((Q.rotate(q[sel], axis), s, t, dict(c=colour, s=10, marker=marker,
                                                              label=label, lw=0.8)))  # fmt: skip
     for d, s, t, style in layers:

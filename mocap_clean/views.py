@@ -255,13 +255,14 @@ def bone_axis(motion: Motion, joint: int) -> NDArray[np.float64]:
 
 
 def swing_twist_deg(
-    q: NDArray[np.float64], axis: NDArray[np.float64]
+    q: NDArray[np.float64], axis: NDArray[np.float64], *, unwrap: bool = True
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Swing and twist angles about ``axis`` in degrees, ``(n,)`` each; NaN where ``q`` is NaN.
 
     Swing: the angle between the rest bone direction and the rotated one, ``[0, 180]``. Twist:
-    the signed rotation about the bone (rigidmap's swing–twist decomposition), unwrapped along
-    time so that a track turning past ±180° stays continuous.
+    the signed rotation about the bone (rigidmap's swing–twist decomposition), in ``[-180,
+    180]``, or with ``unwrap`` (``q`` a track over time) unwrapped so that a track turning past
+    ±180° stays continuous.
     """
     q = np.asarray(q, dtype=np.float64)
     ok = np.isfinite(q).all(axis=-1)
@@ -269,7 +270,8 @@ def swing_twist_deg(
     twist = np.full(q.shape[0], np.nan)
     if ok.any():
         swing[ok] = np.degrees(swing_angle(q[ok], axis))
-        twist[ok] = np.degrees(np.unwrap(twist_angle(q[ok], axis)))
+        t = twist_angle(q[ok], axis)
+        twist[ok] = np.degrees(np.unwrap(t) if unwrap else t)
     return swing, twist
 
 

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import shutil
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from mocap_clean import MocapError, ModelSet
+from mocap_clean import MocapError, ModelSet, Motion
 from mocap_clean.plots import plot_reports, take_figures
 from mocap_clean.reports import read_reports
 from mocap_clean.views import (
+    Take,
     cell_flags,
     flag_spans,
     load_takes,
@@ -167,3 +169,45 @@ def test_runs_and_spans():
         (2, 5, "novel", ("B",)),
     ]
     assert [s.kind for s in flag_spans(flags, ["A", "B"], joint=0)] == ["corrected"]
+
+
+def _arm_take(n: int = 40) -> Take:
+    """A three-joint take whose arm twists slowly; the input has a 180° twist flip of the arm
+    in frames 10–14 (exactly ±180°: unwrapping cannot tell which way it went)."""
+    t = np.linspace(0, 1, n)
+    q = np.empty((n, 3, 4))
+    q[:, 0] = Q.identity((n,))
+    q[:, 1] = Q.multiply(
+        Q.exp_map(np.deg2rad(40) * np.array([1.0, 0, 0]) * t[:, None]),
+        Q.exp_map(np.deg2rad(170) * np.array([0, -1.0, 0]) * t[:, None]),
+    )
+    q[:, 2] = Q.identity((n,))
+    offsets = np.array([[0, 0, 0], [0, -1.0, 0], [0, -1.0, 0]])
+    after = Motion(["Root", "Arm", "Hand"], [-1, 0, 1], q, 1 / 30, offsets=offsets)
+    bad = q.copy()
+    bad[10:15, 1] = Q.multiply(q[10:15, 1], Q.exp_map([0, np.pi, 0]))
+    before = Motion(["Root", "Arm", "Hand"], [-1, 0, 1], bad, 1 / 30, offsets=offsets)
+    rows = pd.DataFrame({"frame": np.repeat(np.arange(n), 2), "joint": ["Arm", "Hand"] * n})
+    rows["file"] = "arm.bvh"
+    rows["gap"] = False
+    rows["corrected"] = (rows.joint == "Arm") & rows.frame.between(10, 14)
+    rows["valid"] = ~rows.corrected
+    rows["novel"] = False
+    rows["unresolved"] = False
+    return Take("arm.bvh", "arm.bvh", Path("arm.bvh"), before, after, rows)
+
+
+def test_twist_before_and_after_coincide_outside_a_180_degree_flip():
+    pytest.importorskip("matplotlib")
+    figures, not_drawn = take_figures(_arm_take())
+    assert [j for j, _ in figures] == ["Arm"]
+    assert {n.joint: n.reason for n in not_drawn} == {
+        "Root": "not tested (the model has no map for it, e.g. the root)",
+        "Hand": "all 40 tested frames inside the model",
+    }
+    twist_ax = figures[0][1].axes[1]
+    before, after = (ln.get_ydata() for ln in twist_ax.get_lines())
+    outside = np.r_[0:10, 15:40]
+    np.testing.assert_allclose(before[outside], after[outside], atol=1e-9)
+    np.testing.assert_allclose(np.abs(before[10:15] - after[10:15]), 180.0, atol=1e-6)
+    np.testing.assert_allclose(after, np.linspace(0, 170, 40), atol=1e-6)
