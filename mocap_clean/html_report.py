@@ -253,30 +253,42 @@ def _table(
 def _warnings(
     summary: pd.DataFrame | None, manifest: pd.DataFrame | None, takes: Sequence[Take]
 ) -> list[str]:
+    """Plain lines: failed files, missing inputs, unresolved cells and poor coverage (one line
+    per file, naming the joints)."""
     out = []
+    names = {t.label: t.relative for t in takes}
     if manifest is not None:
-        for f, e in zip(
-            manifest.loc[manifest["status"] == STATUS_FAILED, "file"],
-            manifest.loc[manifest["status"] == STATUS_FAILED, "error"],
-            strict=True,
-        ):
-            out.append(f"{f} failed: {e}")
+        failed = manifest[manifest["status"] == STATUS_FAILED]
+        out.extend(f"{f} failed: {e}" for f, e in zip(failed["file"], failed["error"], strict=True))
     for t in takes:
         out.extend(f"{t.relative}: {n}" for n in t.notes)
-    if summary is not None and len(summary):
-        for r in summary.itertuples(index=False):
-            if r.unresolved:
-                out.append(
-                    f"{r.joint} in {r.file}: {r.unresolved} cells unresolved (left outside the "
-                    "learned region)"
-                )
-            share = r.invalid / r.tested if r.tested else 0.0
-            if r.invalid and share >= POOR_COVERAGE_SHARE:
-                out.append(
-                    f"{r.joint} in {r.file}: {share:.0%} of its tested frames are outside the "
-                    f"model ({r.novel} novel): the model covers this take poorly; train on "
-                    "takes that include such motion"
-                )
+    if summary is None or not len(summary):
+        return out
+    for file, rows in summary.groupby("file", sort=False):
+        name = names.get(file, Path(str(file)).name)
+        bad = rows[rows["unresolved"] > 0]
+        if len(bad):
+            joints = ", ".join(
+                f"{j} {n}" for j, n in zip(bad["joint"], bad["unresolved"], strict=True)
+            )
+            out.append(
+                f"{name}: {int(bad['unresolved'].sum())} cells unresolved (left outside the "
+                f"learned region): {joints}"
+            )
+        share = rows["invalid"] / rows["tested"].where(rows["tested"] > 0)
+        poor = rows.assign(share=share)[share >= POOR_COVERAGE_SHARE].sort_values(
+            "share", ascending=False, kind="stable"
+        )
+        if len(poor):
+            joints = ", ".join(
+                f"{j} {s:.0%}" for j, s in zip(poor["joint"], poor["share"], strict=True)
+            )
+            out.append(
+                f"{name}: the model covers this take poorly: {len(poor)} of {len(rows)} joints "
+                f"have {POOR_COVERAGE_SHARE:.0%} or more of their tested frames outside it "
+                f"({joints}). Their novel cells are left as they are; train on takes that "
+                "include such motion."
+            )
     return out
 
 
@@ -397,6 +409,8 @@ def build_html(
     if summary is not None and len(summary):
         counts = [c for c in SUMMARY_COUNTS if c in summary.columns]
         per_file = count_rows(summary, "file")
+        names = {t.label: t.relative for t in takes}  # as inside the report folder
+        per_file.index = [names.get(f, f) for f in per_file.index]
         body.append("<h3>Per file</h3>" + _table(per_file, "file", ["frames", "joints", *counts]))
         per_joint = count_rows(summary, "joint")
         per_joint = per_joint[per_joint["invalid"] > 0].sort_values(

@@ -179,7 +179,8 @@ def _joint_figure(
     handles, _ = ax_s.get_legend_handles_labels()
     kinds = dict.fromkeys(s.kind for s in spans)
     handles += [Patch(color=SPAN_COLOURS[k], alpha=0.35, label=_SPAN_LABELS[k]) for k in kinds]
-    ax_s.legend(handles=handles, fontsize=7, loc="upper right", framealpha=0.85)
+    ax_s.legend(handles=handles, fontsize=7, ncol=3, loc="lower left", bbox_to_anchor=(0, 1),
+                frameon=False)  # fmt: skip
 
     # Scatter panels: the take (after), the learned region, flagged cells before → after.
     flagged = flags["corrected"][:, j] | flags["novel"][:, j] | flags["unresolved"][:, j]

@@ -83,9 +83,16 @@
     this.playing = false;
     this.yaw = d.yaw;
     this.spans = d.spans;
-    this.frameMax = new Uint8Array(this.N);
+    // Per frame: the strongest correction code (corrected 1, novel corrected 3, unresolved 4)
+    // and whether any cell is novel.
+    this.frameFix = new Uint8Array(this.N);
+    this.frameNovel = new Uint8Array(this.N);
     for (i = 0; i < this.N; i++)
-      for (var j = 0; j < this.J; j++) this.frameMax[i] = Math.max(this.frameMax[i], this.code(i, j));
+      for (var j = 0; j < this.J; j++) {
+        var k = this.code(i, j);
+        if (k === 2 || k === 3) this.frameNovel[i] = 1;
+        if (k !== 2) this.frameFix[i] = Math.max(this.frameFix[i], k);
+      }
     this.build(root);
     this.measure();
     // Open on the first flagged span: that is what the user came to see.
@@ -263,21 +270,21 @@
     }
   };
 
+  // Two lanes: corrections (corrected, unresolved) above, novel motion below, so a glitch
+  // corrected inside a long novel stretch still shows.
   Viewer.prototype.drawTimeline = function () {
-    var ctx = this.ctx, y0 = PANEL_H + 6, h = TIMELINE_H - 14, W = this.W, N = this.N;
+    var ctx = this.ctx, y0 = PANEL_H + 6, h = (TIMELINE_H - 14) / 2, W = this.W, N = this.N;
     ctx.fillStyle = "#f2f2f2";
-    ctx.fillRect(0, y0, W, h);
+    ctx.fillRect(0, y0, W, 2 * h);
     for (var i = 0; i < N; i++) {
-      var best = this.frameMax[i];
-      if (!best) continue;
-      ctx.fillStyle = COLOURS[best];
-      ctx.fillRect(i * W / N, y0, Math.max(1, W / N), h);
+      var fix = this.frameFix[i], nov = this.frameNovel[i], x = i * W / N, w = Math.max(1, W / N);
+      if (fix) { ctx.fillStyle = COLOURS[fix]; ctx.fillRect(x, y0, w, h); }
+      if (nov) { ctx.fillStyle = COLOURS[2]; ctx.fillRect(x, y0 + h, w, h); }
     }
     // Frames left out between embedded windows: a black tick.
     ctx.fillStyle = "#000";
-    for (i = 1; i < N; i++) if (this.idx[i] !== this.idx[i - 1] + 1) ctx.fillRect(i * W / N - 1, y0 - 3, 2, h + 6);
-    ctx.fillStyle = "#000";
-    ctx.fillRect((this.cur + 0.5) * W / N - 1, y0 - 4, 2, h + 8);
+    for (i = 1; i < N; i++) if (this.idx[i] !== this.idx[i - 1] + 1) ctx.fillRect(i * W / N - 1, y0 - 3, 2, 2 * h + 6);
+    ctx.fillRect((this.cur + 0.5) * W / N - 1, y0 - 4, 2, 2 * h + 8);
   };
 
   Viewer.prototype.draw = function () {
