@@ -126,15 +126,19 @@ def _windows(
 
 
 def _facing_yaw(positions: np.ndarray, names: Sequence[str], up: int) -> float:
-    """The view angle that shows the body from the front: the left→right axis of mirrored joints
-    made screen-right-to-left; 0 when the skeleton has no mirrored joints."""
+    """The view angle that shows the body from the front at the start: the left→right axis of
+    mirrored joints made screen-right-to-left, averaged over the frames ``(F, J, 3)`` where it
+    is known; 0 when the skeleton has no mirrored joints."""
     pairs = mirror_pairs(names)
     h = [a for a in range(3) if a != up]
     if not pairs:
         return 0.0
     left, right = np.array(pairs).T
-    d = np.nanmean(positions[right] - positions[left], axis=0)
-    a, b = d[h[0]], d[h[1]]
+    d = (positions[:, right] - positions[:, left]).reshape(-1, 3)
+    d = d[np.isfinite(d).all(axis=1)]
+    if not len(d):
+        return 0.0
+    a, b = d.mean(axis=0)[h]
     if not np.isfinite(a + b) or math.hypot(a, b) < 1e-9:
         return 0.0
     # screen x = cos(yaw)·a − sin(yaw)·b; the body's right on the screen's left: seen from the front
@@ -200,8 +204,9 @@ def viewer_data(take: Take, *, limits: ViewerLimits | None = None) -> dict[str, 
     else:
         data["after_cells"] = _b64(np.zeros(0), "<i4")
         data["after_quats"] = _b64(np.zeros((0, 4)), "<f4")
-    first = forward_kinematics((after if after is not None else before)[:1], m.parents, offsets,
-                               None if root is None else root[:1])[0]  # fmt: skip
+    start = slice(0, min(len(idx), 60))  # the first embedded frames (the first may be a gap)
+    first = forward_kinematics((after if after is not None else before)[start], m.parents,
+                               offsets, None if root is None else root[start])  # fmt: skip
     data["yaw"] = _facing_yaw(first, m.joint_names, up)
     return data
 

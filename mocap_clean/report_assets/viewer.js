@@ -301,12 +301,23 @@
     var f = this.idx[this.cur], codes = this.frameCodes(this.cur), groups = {};
     for (var j = 0; j < this.J; j++) {
       if (!codes[j]) continue;
-      (groups[NAMES[codes[j]]] = groups[NAMES[codes[j]]] || []).push(this.d.joints[j]);
+      var label = this.d.joints[j], turn = this.change(this.cur, j);
+      if (turn !== null) label += " " + turn.toFixed(1) + "\u00B0";
+      (groups[NAMES[codes[j]]] = groups[NAMES[codes[j]]] || []).push(label);
     }
     var text = "frame " + f + " / " + (this.d.n_frames - 1) + " (" + (f * this.d.frame_time).toFixed(2) + " s)";
     var parts = Object.keys(groups).map(function (k) { return k + ": " + groups[k].join(", "); });
     this.info.textContent = text + (parts.length ? " \u2014 " + parts.join("; ") : " \u2014 no flagged joint");
     this.slider.value = this.cur;
+  };
+
+  // Degrees between the input's and the cleaned rotation of one cell (null without an input).
+  Viewer.prototype.change = function (i, j) {
+    if (!this.before) return null;
+    var k = (i * this.J + j) * 4, dot = 0;
+    for (var c = 0; c < 4; c++) dot += this.before[k + c] * this.after[k + c];
+    if (!isFinite(dot)) return null;
+    return 2 * Math.acos(Math.min(1, Math.abs(dot))) * 180 / Math.PI;
   };
 
   Viewer.prototype.seek = function (i) {

@@ -109,6 +109,10 @@ BAD = {
         '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\n[report]\nplots = "yes"\n',
         r"\[report\] plots: expected true or false",
     ),
+    "html not bool": (
+        '[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\n[report]\nhtml = 1\n',
+        r"\[report\] html: expected true or false",
+    ),
     "reader type": (
         '[read]\nfbx = { a = 1 }\n[clean]\ninputs = ["a"]\nout = "o"\nmodel = "m"\n',
         r"\[read\] fbx: unknown file type",
@@ -225,6 +229,22 @@ def test_run_train_clean_report_then_rerun(tmp_path: Path) -> None:
     forced = run_pipeline(pipe, progress=False, force=True, dry_run=True)
     assert forced.train.status == "planned"
     assert forced.clean.count("planned") == 3
+
+
+@pytest.mark.slow
+def test_report_step_writes_plots_and_the_html_page(tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    pipe = _small_pipeline(tmp_path)
+    pipe.write_text(pipe.read_text().replace("plots = false", "plots = true\nhtml = true"))
+    lines: list[str] = []
+    result = run_pipeline(pipe, progress=False, log=lines.append)
+    cleaned = tmp_path / "out" / "cleaned"
+    assert result.html == cleaned / "report.html" and result.html.is_file()
+    assert result.to_dict()["html"] == str(result.html)
+    assert all(p.is_relative_to(cleaned / "plots") and p.suffix == ".png" for p in result.plots)
+    assert f"report page: {result.html}" in lines
+    assert any(": not drawn, " in ln for ln in lines)  # the root, at least
+    assert result.html.read_text().count('class="viewer-data"') == 3
 
 
 def test_run_dry_run_writes_nothing(tmp_path: Path) -> None:
