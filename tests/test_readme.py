@@ -75,6 +75,7 @@ def test_usage_commands_run_on_the_fixtures(tmp_path, monkeypatch):
     for name in ("frames", "summary", "manifest"):
         assert (tmp_path / "out" / "cleaned" / f"{name}.parquet").is_file()
     assert (tmp_path / "out" / "cleaned" / "take_01.bvh").is_file()
+    assert (tmp_path / "out" / "cleaned" / "report.html").is_file()
     assert any((tmp_path / "out" / "experiments").glob("*.parquet"))
 
 
