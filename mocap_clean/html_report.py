@@ -113,10 +113,16 @@ def _windows(
             break
         kept.append((a, b))
         total += b - a
-    note = (
-        f"{total} of {n_frames} frames: the flagged spans with {pad} frames of context on each "
-        "side (the take is long; frames between them are left out)"
-    )
+    if total == n_frames:
+        note = (
+            f"the whole take ({n_frames} frames): its flagged spans with {pad} frames of context "
+            "on each side cover all of it"
+        )
+    else:
+        note = (
+            f"{total} of {n_frames} frames: the flagged spans with {pad} frames of context on "
+            "each side (the take is long; frames between them are left out)"
+        )
     if len(kept) < len(windows):
         left = windows[len(kept)][0]
         note += (
@@ -335,9 +341,16 @@ def _take_section(
         for a, b, k, j in spans[:200]
     )
     more = f" (the first 200 of {len(spans)})" if len(spans) > 200 else ""
+    # A short list is open; a long one folds under its count (click to list).
+    listing = f"{len(spans)} spans{more}"
+    listing = (
+        f"<details{' open' if len(spans) <= 20 else ''}><summary>{listing}</summary>{links}</details>"
+        if spans
+        else "no flagged span"
+    )
     parts.append(
         f'<div class="viewer" id="viewer-{n}"><div class="stage"></div>'
-        f'<div class="spans">{len(spans)} spans{more}: {links or "none"}</div></div>'
+        f'<div class="spans">{listing}</div></div>'
     )
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     parts.append(

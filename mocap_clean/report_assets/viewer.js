@@ -185,30 +185,36 @@
     });
   };
 
-  // Positions of every embedded frame, both sides, then one scale that fits them all.
+  // Positions of every embedded frame, both sides, then one scale that fits them all. The
+  // figure follows the root across the floor; it follows it up and down too when the take
+  // travels vertically (a climb) much more than the body is tall.
   Viewer.prototype.measure = function () {
     var d = this.d, up = d.up, h = [0, 1, 2].filter(function (a) { return a !== up; });
     this.h = h;
     this.pos = { before: [], after: [] };
-    var lo = Infinity, hi = -Infinity, reach = 0;
-    var J = this.J, rootJ = d.parents.indexOf(-1);
+    var lo = Infinity, hi = -Infinity, reach = 0, tall = 0, above = 0, below = 0;
+    var rootJ = d.parents.indexOf(-1);
     for (var side in this.pos) {
       var quats = this[side];
       if (!quats) continue;
       for (var i = 0; i < this.N; i++) {
-        var p = fk(d, quats, i, this.root);
+        var p = fk(d, quats, i, this.root), flo = Infinity, fhi = -Infinity, rv = p[rootJ * 3 + up];
         this.pos[side].push(p);
         for (var k = 0; k < p.length / 3; k++) {
           var v = p[k * 3 + up];
           if (!isFinite(v)) continue;
-          lo = Math.min(lo, v);
-          hi = Math.max(hi, v);
+          flo = Math.min(flo, v);
+          fhi = Math.max(fhi, v);
+          if (isFinite(rv)) { above = Math.max(above, v - rv); below = Math.max(below, rv - v); }
           var a = p[k * 3 + h[0]] - p[rootJ * 3 + h[0]], b = p[k * 3 + h[1]] - p[rootJ * 3 + h[1]];
-          reach = Math.max(reach, Math.sqrt(a * a + b * b));
+          if (isFinite(a + b)) reach = Math.max(reach, Math.sqrt(a * a + b * b));
         }
+        if (isFinite(flo)) { lo = Math.min(lo, flo); hi = Math.max(hi, fhi); tall = Math.max(tall, fhi - flo); }
       }
     }
     if (!isFinite(lo)) { lo = -1; hi = 1; }
+    this.follow = hi - lo > 1.5 * tall;
+    if (this.follow) { lo = -below; hi = above; }
     this.lo = lo;
     this.hi = hi;
     this.rootJ = rootJ;
@@ -218,12 +224,12 @@
   };
 
   Viewer.prototype.project = function (p, k, ox) {
-    var h = this.h, r = this.rootJ * 3;
+    var h = this.h, r = this.rootJ * 3, up = this.d.up;
     var a = p[k * 3 + h[0]] - p[r + h[0]], b = p[k * 3 + h[1]] - p[r + h[1]];
     var c = Math.cos(this.yaw), s = Math.sin(this.yaw);
     // Right-handed axes, camera on the third axis (+Z when Y is up, -Y when Z is up).
     var x = c * a - s * b;
-    var y = p[k * 3 + this.d.up];
+    var y = p[k * 3 + up] - (this.follow ? p[r + up] : 0);
     return [ox + this.W / 4 + x * this.scale, PANEL_H - 30 - (y - this.lo) * this.scale];
   };
 
@@ -239,12 +245,14 @@
       return;
     }
     var p = list[this.cur], codes = this.frameCodes(this.cur);
-    ctx.strokeStyle = "#ddd";
-    ctx.lineWidth = 1;
-    ctx.beginPath();
-    ctx.moveTo(ox + 10, PANEL_H - 30);
-    ctx.lineTo(ox + this.W / 2 - 10, PANEL_H - 30);
-    ctx.stroke();
+    if (!this.follow) {  // the floor: the lowest point of the take
+      ctx.strokeStyle = "#ddd";
+      ctx.lineWidth = 1;
+      ctx.beginPath();
+      ctx.moveTo(ox + 10, PANEL_H - 30);
+      ctx.lineTo(ox + this.W / 2 - 10, PANEL_H - 30);
+      ctx.stroke();
+    }
     ctx.lineCap = "round";
     var self = this;
     function bone(from, to, code) {
