@@ -361,7 +361,7 @@ def _take_section(
         figures, not_drawn = take_figures(take, models=models)
         parts.append(f"<h3>Plots ({len(figures)})</h3>")
         for joint, fig in figures:
-            png = base64.b64encode(figure_png(fig, dpi=72)).decode("ascii")
+            png = base64.b64encode(figure_png(fig, dpi=72, colours=128)).decode("ascii")
             parts.append(
                 f'<figure><img alt="{_e(joint)}: swing and twist over time, bone direction" '
                 f'src="data:image/png;base64,{png}"></figure>'

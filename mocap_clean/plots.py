@@ -127,13 +127,12 @@ def _time_panel(
 ) -> None:
     from matplotlib.ticker import MaxNLocator
 
-    order = {
-        "novel": 0,
-        "corrected": 1,
-        "unresolved": 2,
-    }  # a short glitch inside novel motion shows
+    order = {"novel": 0, "corrected": 1, "unresolved": 2}  # a glitch inside novel motion shows
+    least = len(x) / 400  # a one-frame span of a long take is still a visible band
     for s in sorted(spans, key=lambda s: order[s.kind]):  # frame k covers k - ½ .. k + ½
-        ax.axvspan(s.start - 0.5, s.stop - 0.5, color=SPAN_COLOURS[s.kind], alpha=0.25, lw=0)
+        grow = max(0.0, least - (s.stop - s.start)) / 2
+        ax.axvspan(s.start - 0.5 - grow, s.stop - 0.5 + grow, color=SPAN_COLOURS[s.kind],
+                   alpha=0.3, lw=0)  # fmt: skip
     if before is not None:
         ax.plot(x, before, color=_BEFORE, lw=1.0, label="before (input)")
     if after is not None:
@@ -282,11 +281,18 @@ def take_figures(take: Take, *, models: ModelSet | None = None) -> tuple[list[An
     return figures, not_drawn
 
 
-def figure_png(fig: Any, *, dpi: int = 90) -> bytes:
-    """The figure as PNG bytes."""
+def figure_png(fig: Any, *, dpi: int = 90, colours: int | None = None) -> bytes:
+    """The figure as PNG bytes; with ``colours``, reduced to that many colours (a palette PNG a
+    third the size, for pages that embed many)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
+    if colours is None:
+        return buf.getvalue()
+    from PIL import Image  # matplotlib's own dependency
+
+    small = io.BytesIO()
+    Image.open(buf).convert("RGB").quantize(colors=colours).save(small, format="png", optimize=True)
+    return small.getvalue()
 
 
 def _safe(name: str) -> str:

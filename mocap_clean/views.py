@@ -22,7 +22,7 @@ from rigidmap import quaternion as Q
 from rigidmap.limits.decomposition import swing_angle, twist_angle
 
 from .errors import MocapError
-from .io import read_motion
+from .io import normalise_read_options, read_motion
 from .motion import Motion
 from .reports import STATUS_CLEANED, STATUS_SKIPPED
 
@@ -84,7 +84,7 @@ def _read(path: Path, what: str, options: Mapping[str, Any], notes: list[str]) -
         )
         return None
     try:
-        return read_motion(path, **dict(options.get(path.suffix.lower().lstrip("."), {})))
+        return read_motion(path, **options.get(path.suffix.lower(), {}))
     except MocapError as exc:
         notes.append(f"{what} {path} does not read: {exc}")
         return None
@@ -122,7 +122,7 @@ def load_takes(
     for kind in ("manifest", "frames"):
         if kind not in reports:
             raise MocapError(f"no {kind}.parquet: cannot show the takes", file=folder)
-    options = read_options or {}
+    options = normalise_read_options(read_options)
     manifest, frames = reports["manifest"], reports["frames"]
     by_file = dict(tuple(frames.groupby("file", sort=False)))
     takes = []
