@@ -235,3 +235,27 @@ def test_headless_chromium_runs_the_viewer_without_a_script_error(page, report_f
     mpl = pytest.importorskip("matplotlib.image")
     img = mpl.imread(shot)
     assert img.shape[:2] == (1400, 1100) and img[..., :3].std() > 0.05  # not a blank page
+
+
+@pytest.mark.parametrize("case", ["input gone", "long take"])
+def test_headless_chromium_runs_the_viewer_of_other_pages(report_folder, tmp_path, case):
+    """The viewer with the cleaned take only (no input), and with windows of a long take."""
+    exe = _chromium()
+    out = tmp_path / "out"
+    shutil.copytree(report_folder.out, out, ignore=shutil.ignore_patterns("report.html"))
+    limits = None
+    if case == "input gone":
+        for kind in ("manifest", "frames", "summary"):
+            t = pd.read_parquet(out / f"{kind}.parquet")
+            t["file"] = str(tmp_path / "gone.bvh")
+            t.to_parquet(out / f"{kind}.parquet")
+    else:
+        limits = ViewerLimits(full_take_frames=100, context_s=0.1)
+    page = write_html_report(out, limits=limits, plots=False)
+    (data,) = _parse(page.read_text("utf-8")).data
+    assert (data["before"] is None) == (case == "input gone")
+    assert (len(data["windows"]) > 1) == (case == "long take")
+    run = _run_chromium(exe, "--dump-dom", page.resolve().as_uri())
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "Uncaught" not in run.stderr
+    assert 'data-viewers="ok 1"' in run.stdout, re.findall(r'id="script-status"[^<]*', run.stdout)

@@ -3,6 +3,7 @@ every joint not drawn, and the swing–twist tracks they draw (analytic cases)."
 
 from __future__ import annotations
 
+import io
 import shutil
 import sys
 from pathlib import Path
@@ -211,3 +212,18 @@ def test_twist_before_and_after_coincide_outside_a_180_degree_flip():
     np.testing.assert_allclose(before[outside], after[outside], atol=1e-9)
     np.testing.assert_allclose(np.abs(before[10:15] - after[10:15]), 180.0, atol=1e-6)
     np.testing.assert_allclose(after, np.linspace(0, 170, 40), atol=1e-6)
+
+
+def test_palette_png_is_smaller_and_still_a_png():
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    from mocap_clean.plots import figure_png
+
+    ((_, fig),) = take_figures(_arm_take())[0]
+    full = figure_png(fig, dpi=72)
+    small = figure_png(fig, dpi=72, colours=128)
+    assert small[:8] == full[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(small) < len(full)
+    img = Image.open(io.BytesIO(small))
+    assert img.mode == "P" and img.size == Image.open(io.BytesIO(full)).size
