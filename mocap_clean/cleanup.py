@@ -482,9 +482,7 @@ def _apply_temporal(
         # left through discontinuities (a seam between takes), and it stays novel.
         passing = np.bincount(group[idx], weights=rm.is_valid(y), minlength=back.size)
         size = np.bincount(group[idx], minlength=back.size)
-        explained = (
-            back | undone | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
-        )
+        explained = back | undone | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
         pick = pick[explained[pick]]
         keep = explained[group[idx]]
         idx, y = idx[keep], y[keep]
