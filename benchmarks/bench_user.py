@@ -1,0 +1,346 @@
+"""What a user waits for: the real CLI commands, cold (fresh processes) and hot (one process).
+
+Inputs, made in a temporary folder from ``../shared/data/bvh/cmu_01_01.bvh`` (31 joints, 120 Hz,
+2,752 frames; nothing is written to the project):
+
+- the **take**: cmu_01_01 resampled to 30 Hz (every 4th frame, 688 frames) and played forward,
+  backward, forward, ... up to ``--frames`` (default 3,066) frames, so that it has no seam jumps;
+- the **training take**: cmu_01_01 resampled (slerp) to ``--train-frames`` (default 5,550) frames of
+  the same 23 s, every frame distinct.
+
+Measured, as medians over ``--runs`` runs (wall seconds; peak RSS of the largest process of the
+command's tree, from ``os.wait4``):
+
+- cold: ``python -m mocap_clean clean TAKE``, ``inspect TAKE``, ``train TRAIN``, and ``clean`` of
+  ten copies of the take with two workers, each in a fresh process (numba's on-disk cache is
+  warm after the first run; the first run's time is printed too);
+- hot, in this process: ``ModelSet.load``, the first ``clean()`` after the load, the same
+  ``clean()`` again, ``ModelSet.train``;
+- the default method's ``is_valid`` on take-like queries (the take's rotations of every modelled
+  joint, 10 % of them turned 5–40° away about a random axis), one numba thread, against the
+  paper's mode on the same maps; and its correction of the rows that fail, in cells per second;
+- ``benchmarks/bench_pipeline.py --runs RUNS`` (99,072 frames × 31 joints) in a fresh process.
+
+``--tree DIR`` runs the code of another checkout (its ``rigidmap``/``mocap_clean``/``lab``), so
+that one script measures two trees on the same inputs, e.g. ``--tree /tmp/mc_before``.
+
+Run from the project root::
+
+    python benchmarks/bench_user.py                       # 3 runs, everything
+    python benchmarks/bench_user.py --runs 5 --skip pipeline,batch --json out/bench_user.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
+PARTS = ("cold", "batch", "hot", "queries", "pipeline")
+
+
+def _ping_pong(source: Path, n_frames: int, target: Path) -> int:
+    """Write ``source`` with its frames played forward, backward, forward, ... to ``n_frames``."""
+    head, motion = source.read_text().split("MOTION", 1)
+    lines = motion.strip("\n").splitlines()
+    frames = [ln for ln in lines[2:] if ln.strip()]
+    order: list[str] = []
+    forward = True
+    while len(order) < n_frames:
+        # the turning frame is not repeated: back and forth without a held frame
+        seq = frames if forward else frames[::-1]
+        order.extend(seq if not order else seq[1:])
+        forward = not forward
+    order = order[:n_frames]
+    with open(target, "w") as fh:
+        fh.write(head)
+        fh.write(f"MOTION\nFrames: {len(order)}\n{lines[1].strip()}\n")
+        fh.write("\n".join(order) + "\n")
+    return len(order)
+
+
+def make_inputs(folder: Path, take_frames: int, train_frames: int) -> tuple[Path, Path]:
+    from lab.glitches import resample
+    from mocap_clean import read_motion, write_motion
+
+    src = read_motion(SOURCE)
+    at30 = folder / "cmu_01_01_30hz.bvh"
+    write_motion(resample(src, 30.0), at30)
+    take = folder / "take.bvh"
+    _ping_pong(at30, take_frames, take)
+    duration = (src.n_frames - 1) * src.frame_time
+    train = folder / "train.bvh"
+    write_motion(resample(src, (train_frames - 1) / duration), train)
+    return take, train
+
+
+def run_cold(cmd: list[str], env: dict[str, str]) -> tuple[float, float, float]:
+    """Wall seconds, peak RSS (MB) and CPU seconds (user + system, its waited-for children
+    included) of one command in a fresh process."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    if proc.returncode not in (0, 1):
+        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}:\n{err}")
+    return wall, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
+
+
+def median_of(samples: list[tuple[float, float, float]]) -> dict[str, Any]:
+    walls = [s[0] for s in samples]
+    return {
+        "wall_s": statistics.median(walls),
+        "first_s": walls[0],
+        "peak_mb": statistics.median(s[1] for s in samples),
+        "cpu_s": statistics.median(s[2] for s in samples),
+        "runs": walls,
+    }
+
+
+def cold_part(tmp: Path, take: Path, train: Path, model: Path, env: dict[str, str], runs: int):
+    py = [sys.executable, "-m", "mocap_clean"]
+    out: dict[str, Any] = {}
+    samples = []
+    for r in range(runs):
+        dest = tmp / f"cold_clean_{r}"
+        samples.append(run_cold([*py, "clean", str(take), "--model", str(model), "--out", str(dest)], env))
+    out["clean"] = median_of(samples)
+    out["inspect"] = median_of([run_cold([*py, "inspect", str(take)], env) for _ in range(runs)])
+    samples = []
+    for r in range(runs):
+        dest = tmp / f"cold_model_{r}"
+        samples.append(run_cold([*py, "train", str(train), "--out", str(dest)], env))
+    out["train"] = median_of(samples)
+    return out
+
+
+def batch_part(tmp: Path, take: Path, model: Path, env: dict[str, str], runs: int):
+    folder = tmp / "ten"
+    folder.mkdir(exist_ok=True)
+    for i in range(10):
+        shutil.copyfile(take, folder / f"take_{i:02d}.bvh")
+    py = [sys.executable, "-m", "mocap_clean"]
+    samples = []
+    for r in range(runs):
+        dest = tmp / f"batch_{r}"
+        cmd = [*py, "clean", str(folder), "--model", str(model), "--out", str(dest), "--workers", "2"]
+        samples.append(run_cold(cmd, env))
+    return {"clean_10_files_2_workers": median_of(samples)}
+
+
+def _timed(func):
+    t0 = time.perf_counter()
+    value = func()
+    return time.perf_counter() - t0, value
+
+
+def _cpu_timed(func):
+    """CPU seconds of this process (all its threads) spent in ``func``, and its value."""
+    t0 = time.process_time()
+    value = func()
+    return time.process_time() - t0, value
+
+
+def hot_part(take: Path, train: Path, model: Path, runs: int):
+    from mocap_clean import ModelSet, clean, read_motion
+
+    motion = read_motion(take)
+    loads, firsts, agains, trains = [], [], [], []
+    for _ in range(runs):
+        t_load, models = _cpu_timed(lambda: ModelSet.load(model))
+        t_first, _ = _cpu_timed(lambda: clean(motion, models))
+        t_again, _ = _cpu_timed(lambda: clean(motion, models))
+        loads.append(t_load)
+        firsts.append(t_first)
+        agains.append(t_again)
+    training = read_motion(train)
+    for _ in range(runs):
+        trains.append(_cpu_timed(lambda: ModelSet.train([training], seed=0))[0])
+    med = statistics.median
+    return {
+        "load_s": med(loads),
+        "first_clean_s": med(firsts),
+        "clean_again_s": med(agains),
+        "train_s": med(trains),
+        "frames": motion.n_frames,
+        "modelled_joints": len(models),
+    }
+
+
+def take_like_queries(motion, models, seed: int = 0):
+    """Per modelled joint: the take's aligned rotations, 10 % turned 5–40° away."""
+    import numpy as np
+
+    from rigidmap import quaternion as Q
+
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name in models.joint_names:
+        jm = models[name]
+        j = motion.joint_index(name)
+        q = motion.quaternions[:, j][motion.valid[:, j]]
+        q = np.tile(q, (max(1, 30_000 // len(q)), 1))
+        far = rng.random(len(q)) < 0.10
+        axis = rng.normal(size=(int(far.sum()), 3))
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        half = np.radians(rng.uniform(5.0, 40.0, size=len(axis))) / 2.0
+        turn = np.column_stack([np.cos(half), axis * np.sin(half)[:, None]])
+        q = q.copy()
+        q[far] = Q.multiply(turn, q[far])
+        out[name] = np.ascontiguousarray(jm.align(q))
+    return out
+
+
+def queries_part(take: Path, model: Path, runs: int):
+    import numba
+    import numpy as np
+
+    from mocap_clean import ModelSet, read_motion
+
+    numba.set_num_threads(1)
+    models = ModelSet.load(model)
+    motion = read_motion(take)
+    queries = take_like_queries(motion, models)
+    maps = {n: models[n].map for n in queries}
+    paper = {n: m.without_boundary() for n, m in maps.items()}
+    n_total = sum(len(q) for q in queries.values())
+    for n, q in queries.items():  # build what is built lazily, compile what is compiled lazily
+        maps[n].is_valid(q[:64])
+        paper[n].is_valid(q[:64])
+
+    def test_all(ms):
+        return sum(int(ms[n].is_valid(q).sum()) for n, q in queries.items())
+
+    t_default, inside = [], 0
+    t_paper = []
+    for _ in range(runs):
+        t, inside = _cpu_timed(lambda: test_all(maps))
+        t_default.append(t)
+        t_paper.append(_cpu_timed(lambda: test_all(paper))[0])
+    outside = {n: q[~maps[n].is_valid(q)] for n, q in queries.items()}
+    n_out = sum(len(q) for q in outside.values())
+    t_corr = []
+    for _ in range(runs):
+        t_corr.append(
+            _cpu_timed(lambda: [maps[n].correct(q) for n, q in outside.items() if len(q)])[0]
+        )
+    med = statistics.median
+    return {
+        "queries": n_total,
+        "inside_share": inside / n_total,
+        "default_is_valid_per_s": n_total / med(t_default),  # per CPU second
+        "paper_is_valid_per_s": n_total / med(t_paper),
+        "correction_cells": n_out,
+        "correction_cells_per_s": n_out / med(t_corr),
+        "numpy_version": np.__version__,
+    }
+
+
+def pipeline_part(tree: Path, env: dict[str, str], runs: int, tmp: Path):
+    dest = tmp / "bench_pipeline.json"
+    cmd = [sys.executable, str(tree / "benchmarks" / "bench_pipeline.py"), "--runs", str(runs)]
+    subprocess.run([*cmd, "--json", str(dest)], env=env, check=True, stdout=subprocess.DEVNULL)
+    res = json.loads(dest.read_text())
+    keep = ("frames", "joints", "detection_joint_frames_per_second", "whole_over_read_write")
+    return {k: res[k] for k in keep} | {"read_write_s": res["read_write_seconds"]}
+
+
+def report(res: dict[str, Any]) -> list[str]:
+    lines = [f"bench_user ({res['tree']}): medians of {res['runs']} runs, {os.cpu_count()} CPUs"]
+    cold = res.get("cold", {})
+    for key in ("clean", "inspect", "train"):
+        if key in cold:
+            c = cold[key]
+            lines.append(
+                f"  cold {key:<8} {c['wall_s']:6.2f} s wall (first {c['first_s']:5.2f} s), "
+                f"{c['cpu_s']:6.2f} s CPU, peak {c['peak_mb']:5.0f} MB"
+            )
+    if "batch" in res:
+        c = res["batch"]["clean_10_files_2_workers"]
+        lines.append(
+            f"  cold clean, 10 files, 2 workers {c['wall_s']:6.2f} s wall, "
+            f"{c['cpu_s']:6.2f} s CPU, peak {c['peak_mb']:5.0f} MB"
+        )
+    if "hot" in res:
+        h = res["hot"]
+        lines.append(
+            f"  hot (CPU s) load {h['load_s']:.3f}, first clean {h['first_clean_s']:.3f}, "
+            f"again {h['clean_again_s']:.3f}, train {h['train_s']:.2f}"
+        )
+    if "queries" in res:
+        q = res["queries"]
+        lines.append(
+            f"  is_valid, one thread: default {q['default_is_valid_per_s'] / 1e6:.2f} M/s, "
+            f"paper {q['paper_is_valid_per_s'] / 1e6:.2f} M/s ({q['inside_share']:.1%} inside)"
+        )
+        lines.append(
+            f"  correction (default): {q['correction_cells_per_s']:,.0f} cells/s "
+            f"({q['correction_cells']} cells)"
+        )
+    if "pipeline" in res:
+        p = res["pipeline"]
+        lines.append(
+            f"  bench_pipeline {p['frames']} × {p['joints']}: detection "
+            f"{p['detection_joint_frames_per_second'] / 1e6:.2f} M joint-frames/s, whole "
+            f"{p['whole_over_read_write']:.2f}× read + write"
+        )
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--frames", type=int, default=3066, help="frames of the take")
+    parser.add_argument("--train-frames", type=int, default=5550)
+    parser.add_argument("--tree", type=Path, default=ROOT, help="checkout whose code runs")
+    parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {PARTS}")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+    if not SOURCE.is_file():
+        print(f"needs {SOURCE} (../shared/data beside the project)", file=sys.stderr)
+        return 2
+    tree = args.tree.resolve()
+    sys.path.insert(0, str(tree))
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    skip = {s for s in args.skip.split(",") if s}
+    res: dict[str, Any] = {"tree": str(tree), "runs": args.runs}
+    with tempfile.TemporaryDirectory(prefix="bench_user.") as tmp_name:
+        tmp = Path(tmp_name)
+        take, train = make_inputs(tmp, args.frames, args.train_frames)
+        model = tmp / "model"
+        py = [sys.executable, "-m", "mocap_clean"]
+        subprocess.run([*py, "train", str(train), "--out", str(model)], env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        if "cold" not in skip:
+            res["cold"] = cold_part(tmp, take, train, model, env, args.runs)
+        if "batch" not in skip:
+            res["batch"] = batch_part(tmp, take, model, env, args.runs)
+        if "hot" not in skip:
+            res["hot"] = hot_part(take, train, model, args.runs)
+        if "queries" not in skip:
+            res["queries"] = queries_part(take, model, args.runs)
+        if "pipeline" not in skip:
+            res["pipeline"] = pipeline_part(tree, env, args.runs, tmp)
+        res["model_bytes"] = sum(f.stat().st_size for f in model.iterdir())
+    print("\n".join(report(res)))
+    print(f"  model folder {res['model_bytes'] / 1e6:.2f} MB")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(res, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
