@@ -115,7 +115,9 @@ def cold_part(tmp: Path, take: Path, train: Path, model: Path, env: dict[str, st
     samples = []
     for r in range(runs):
         dest = tmp / f"cold_clean_{r}"
-        samples.append(run_cold([*py, "clean", str(take), "--model", str(model), "--out", str(dest)], env))
+        samples.append(
+            run_cold([*py, "clean", str(take), "--model", str(model), "--out", str(dest)], env)
+        )
     out["clean"] = median_of(samples)
     out["inspect"] = median_of([run_cold([*py, "inspect", str(take)], env) for _ in range(runs)])
     samples = []
@@ -135,7 +137,17 @@ def batch_part(tmp: Path, take: Path, model: Path, env: dict[str, str], runs: in
     samples = []
     for r in range(runs):
         dest = tmp / f"batch_{r}"
-        cmd = [*py, "clean", str(folder), "--model", str(model), "--out", str(dest), "--workers", "2"]
+        cmd = [
+            *py,
+            "clean",
+            str(folder),
+            "--model",
+            str(model),
+            "--out",
+            str(dest),
+            "--workers",
+            "2",
+        ]
         samples.append(run_cold(cmd, env))
     return {"clean_10_files_2_workers": median_of(samples)}
 
@@ -160,8 +172,8 @@ def hot_part(take: Path, train: Path, model: Path, runs: int):
     loads, firsts, agains, trains = [], [], [], []
     for _ in range(runs):
         t_load, models = _cpu_timed(lambda: ModelSet.load(model))
-        t_first, _ = _cpu_timed(lambda: clean(motion, models))
-        t_again, _ = _cpu_timed(lambda: clean(motion, models))
+        t_first, _ = _cpu_timed(lambda ms=models: clean(motion, ms))
+        t_again, _ = _cpu_timed(lambda ms=models: clean(motion, ms))
         loads.append(t_load)
         firsts.append(t_first)
         agains.append(t_again)
@@ -321,8 +333,12 @@ def main(argv: list[str] | None = None) -> int:
         take, train = make_inputs(tmp, args.frames, args.train_frames)
         model = tmp / "model"
         py = [sys.executable, "-m", "mocap_clean"]
-        subprocess.run([*py, "train", str(train), "--out", str(model)], env=env, check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [*py, "train", str(train), "--out", str(model)],
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         if "cold" not in skip:
             res["cold"] = cold_part(tmp, take, train, model, env, args.runs)
         if "batch" not in skip:
