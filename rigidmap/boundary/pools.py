@@ -24,6 +24,7 @@ from rigidmap.neighbours import kernels as nearest
 
 __all__ = [
     "Exemplars",
+    "LazyPools",
     "Pool",
     "Shell",
     "angle_of_chord2",
@@ -66,14 +67,43 @@ class Shell(NamedTuple):
 
 def build_pool(index: NearestIndex, centres: Array, size: int) -> Pool:
     """The ``size`` points of ``index`` nearest each centre (all of them when fewer)."""
-    n = centres.shape[0]
-    p = min(size, len(index))
-    idx, ang = index.query(centres, k=p)
-    reach = np.ascontiguousarray(ang.reshape(n, p)[:, -1])
-    if p == len(index):
-        reach[:] = np.inf  # the pool is every point: always exact
-    members = np.ascontiguousarray(idx.reshape(n, p), dtype=np.int32)
-    return Pool(np.array(centres, dtype=np.float64, order="C"), members, reach)
+    pools = LazyPools(index, centres, size)
+    return pools.get()
+
+
+class LazyPools:
+    """The pools of :func:`build_pool` around fixed centres, each built on first use.
+
+    A take reaches the pools of a tenth of the exemplars or fewer (the rest pass on the fast
+    path), so building each pool when a query first needs it costs a tenth of building them all.
+    A pool is the same whenever it is built: each centre's query is independent of the others.
+    """
+
+    def __init__(self, index: NearestIndex, centres: Array, size: int) -> None:
+        self.index = index
+        self.centres = np.array(centres, dtype=np.float64, order="C")
+        n = self.centres.shape[0]
+        self.size = min(size, len(index))
+        # Rows not built yet are never read: every lookup goes through :meth:`get` first.
+        self.members = np.empty((n, self.size), dtype=np.int32)
+        self.reach = np.empty(n)
+        self.built = np.zeros(n, dtype=bool)
+
+    def get(self, rows: ArrayLike | None = None) -> Pool:
+        """The pools, with those of ``rows`` (all when None) built."""
+        if rows is None:
+            need = np.flatnonzero(~self.built)
+        else:
+            r = np.unique(np.asarray(rows, dtype=np.intp))
+            need = r[~self.built[r]]
+        if need.size:
+            p = self.size
+            idx, ang = self.index.query(self.centres[need], k=p)
+            self.members[need] = idx.reshape(need.size, p)
+            # A pool of every point is always exact.
+            self.reach[need] = np.inf if p == len(self.index) else ang.reshape(need.size, p)[:, -1]
+            self.built[need] = True
+        return Pool(self.centres, self.members, self.reach)
 
 
 @nb.njit(**_JIT)
@@ -182,8 +212,8 @@ class Exemplars:
         self.tuning = tuning
         self.index = NearestIndex(points) if index is None else index
         self._shell: Shell | None = None
-        self._neighbour_pools: dict[int, Pool] = {}
-        self._shell_pools: Pool | None = None
+        self._neighbour_pools: dict[int, LazyPools] = {}
+        self._shell_pools: LazyPools | None = None
         self._grid: tuple[Any, ...] | None = None
 
     def __len__(self) -> int:
@@ -223,13 +253,14 @@ class Exemplars:
         """The ``k`` exemplars nearest each row from the KD-tree, shape (n, k), nearest first."""
         return np.ascontiguousarray(self.index.query(x, k=k)[0].reshape(x.shape[0], k))
 
-    def neighbour_pools(self, k: int) -> Pool:
+    def neighbour_pools(self, k: int, rows: ArrayLike | None = None) -> Pool:
         """Each exemplar's :attr:`BoundaryTuning.neighbour_pool` nearest exemplars (at least
-        ``k``): the hull path draws a query's neighbours from its nearest exemplar's pool."""
+        ``k``): the hull path draws a query's neighbours from its nearest exemplar's pool.
+        Only the pools of exemplars ``rows`` are certain to be built (all when None)."""
         size = max(self.tuning.neighbour_pool, k)
         if size not in self._neighbour_pools:
-            self._neighbour_pools[size] = build_pool(self.index, self.points, size)
-        return self._neighbour_pools[size]
+            self._neighbour_pools[size] = LazyPools(self.index, self.points, size)
+        return self._neighbour_pools[size].get(rows)
 
     def pool(self, centres: Array) -> Pool:
         """Candidate neighbours for arc searches near ``centres`` (n, 4)."""
@@ -254,13 +285,14 @@ class Exemplars:
         n = len(self.shell().index)
         return min(t.shell_neighbours, max(t.shell_min, round(t.shell_share * n)), n)
 
-    def shell_pools(self) -> Pool:
+    def shell_pools(self, rows: ArrayLike | None = None) -> Pool:
         """Each exemplar's nearest shell exemplars (a patch plus
-        :attr:`BoundaryTuning.shell_pool_extra`), for the surface test."""
+        :attr:`BoundaryTuning.shell_pool_extra`), for the surface test. Only the pools of
+        exemplars ``rows`` are certain to be built (all when None)."""
         if self._shell_pools is None:
             size = self.patch_size() + self.tuning.shell_pool_extra
-            self._shell_pools = build_pool(self.shell().index, self.points, size)
-        return self._shell_pools
+            self._shell_pools = LazyPools(self.shell().index, self.points, size)
+        return self._shell_pools.get(rows)
 
     def shell_pool(self, centres: Array) -> Pool:
         """Shell exemplars around each of ``centres`` (n, 4) (a patch plus

@@ -74,7 +74,7 @@ class Region:
             return valid, dist
         xr = np.ascontiguousarray(x[rest])
         # Each row's k nearest, kept for the surface test (the same set it would look up).
-        knn, ok = pooled_knn(xr, i[rest], ex.neighbour_pools(self.k), ex.points, self.k)
+        knn, ok = pooled_knn(xr, i[rest], ex.neighbour_pools(self.k, i[rest]), ex.points, self.k)
         d = np.empty(rest.size)
         d[ok] = hull_distances(xr[ok], ex.points, knn[ok], np.empty((int(ok.sum()), 3)))
         miss = np.flatnonzero(~ok)

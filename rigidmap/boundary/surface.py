@@ -180,10 +180,10 @@ def signed_distances(
     if nearest is None:
         todo_p = todo_k = np.arange(n)
     else:
-        patch, ok = pooled_knn(xc, nearest, ex.shell_pools(), shell.points, m)
+        patch, ok = pooled_knn(xc, nearest, ex.shell_pools(nearest), shell.points, m)
         todo_p = np.flatnonzero(~ok)
         if knn is None:
-            near, ok = pooled_knn(xc, nearest, ex.neighbour_pools(k), ex.points, k)
+            near, ok = pooled_knn(xc, nearest, ex.neighbour_pools(k, nearest), ex.points, k)
             todo_k = np.flatnonzero(~ok)
         else:
             near = np.ascontiguousarray(knn, dtype=np.int64)

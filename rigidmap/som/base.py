@@ -91,6 +91,7 @@ class QuaternionMap:
         self.threshold_quantile = float(threshold_quantile)
         self._tree: cKDTree | None = None
         self._grid: tuple | None = None
+        self._grid_radius: float | None = None
 
     # ------------------------------------------------------------------ parameters
 
@@ -137,23 +138,33 @@ class QuaternionMap:
         self._points = np.ascontiguousarray(np.concatenate([w, -w]))
         self._tree = cKDTree(self._points, balanced_tree=True, compact_nodes=True)
         self._grid = None
+        self._grid_radius = None
         self._ktree = nearest.exact_tree(w)
 
     def _build_grid(self, radius: float) -> None:
         """Fixed-radius bucket grid over ±weights (numba) for :meth:`_test` ("some weight within
-        the threshold", stopping at the first one found).
+        the threshold", stopping at the first one found), built on the first paper-mode test.
 
         ``radius`` is set just above the largest training distance, which makes the test a grid
         lookup for every query. Nearest-weight searches do not use it: on maps whose weights are
         bunched far tighter than the radius one cell lists the whole map, so they go to the k-d
         tree of :func:`rigidmap.neighbours.kernels.exact_tree`, whose distances are computed the same
-        way (see docs/tuning.md, section "Nearest-weight search").
+        way (see docs/tuning.md, section "Nearest-weight search"). Deferred because its lists
+        take about 9 MB per map and a composed map never tests this way.
         """
-        radius = float(radius)
-        g = int(min(32, max(1, np.ceil(4.0 / radius))))  # cells of side ≈ radius / 2
-        cell = 2.0 / g
-        offsets, items = nearest.grid_build(self._points, g, cell, radius)
-        self._grid = (offsets, items, g, cell, radius)
+        self._grid = None
+        self._grid_radius = float(radius)
+
+    def _grid_lists(self) -> tuple:
+        """``(offsets, items, g, cell, radius)`` of the bucket grid of :meth:`_build_grid`."""
+        if self._grid is None:
+            assert self._grid_radius is not None
+            radius = self._grid_radius
+            g = int(min(32, max(1, np.ceil(4.0 / radius))))  # cells of side ≈ radius / 2
+            cell = 2.0 / g
+            offsets, items = nearest.grid_build(self._points, g, cell, radius)
+            self._grid = (offsets, items, g, cell, radius)
+        return self._grid
 
     def _nearest(self, xn: Array, k: int = 1) -> tuple[Array, NDArray[np.int64]]:
         """Chord distance(s) to, and node index(es) of, the nearest weight(s) (sign-aware)."""
@@ -191,8 +202,8 @@ class QuaternionMap:
 
     def _test(self, xn: Array) -> NDArray[np.bool_]:
         """The paper's validity test: the distance to the response within one global threshold."""
-        if self.smooth <= 1 and self._grid is not None:
-            offsets, items, g, cell, _ = self._grid
+        if self.smooth <= 1 and self._grid_radius is not None:
+            offsets, items, g, cell, _ = self._grid_lists()
             return nearest.grid_any_within(
                 np.ascontiguousarray(xn), self._points, offsets, items, g, cell,
                 self._chord_threshold,
@@ -448,7 +459,7 @@ class QuaternionMap:
             "parameters": self._saved_parameters(),
             "threshold": self.threshold_,
             "chord_threshold": self._chord_threshold,
-            "grid_radius": None if self._grid is None else self._grid[4],
+            "grid_radius": self._grid_radius,
             "n_epochs": self.n_epochs_,
             "converged": self.converged_,
         }

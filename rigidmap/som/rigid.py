@@ -418,6 +418,8 @@ class RigidMap(QuaternionMap):
         global threshold (as :meth:`set_threshold` last set it, else as trained).
         """
         self._check_fitted()
+        if self._grid_radius is not None:
+            self._grid_lists()  # built once here, shared by every copy
         out = copy.copy(self)
         out.boundary = None
         out.boundary_ = None

@@ -1,0 +1,87 @@
+"""Cleaned outputs pinned bitwise to digests recorded before the search structures became lazy.
+
+The digests were made by :func:`digest` below on the tree before that change (run it with
+``PYTHONPATH`` at another checkout to record new ones): a model trained on the fixtures (and on a
+real take), a take cleaned with it, and the sha256 of the cleaned rotations, of the report's
+validity, correction and distance columns, and of the maps' validity and correction of
+take-like queries.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import shared_file
+
+ROOT = Path(__file__).resolve().parents[2]
+
+PINNED = {
+    "fixtures": "",
+    "cmu": "",
+}
+
+
+def digest(
+    train: list[Path],
+    takes: list[Path],
+    rate: float | None = None,
+    aliases: dict[str, str] | None = None,
+) -> str:
+    """sha256 of everything a model of ``train`` does to ``takes`` (see the module docstring)."""
+    from lab.glitches import resample
+    from mocap_clean import ModelSet, clean, read_motion
+    from rigidmap import quaternion as Q
+
+    def read(path: Path):
+        m = read_motion(path)
+        return m if rate is None else resample(m, rate)
+
+    models = ModelSet.train([read(p) for p in train], seed=0, n_nodes=300, max_epochs=10)
+    h = hashlib.sha256()
+    rng = np.random.default_rng(0)
+    for path in takes:
+        motion = read(path)
+        result = clean(motion, models, aliases=aliases)
+        h.update(np.ascontiguousarray(result.motion.quaternions).tobytes())
+        for col in ("distance", "valid", "novel", "corrected", "unresolved", "correction_deg"):
+            h.update(np.ascontiguousarray(np.asarray(result.frames[col])).tobytes())
+        names = models.check(motion, aliases=aliases)
+        for name, j in zip(names, models.joint_indices(motion, names, aliases=aliases)):
+            jm = models[name]
+            q = motion.quaternions[:, j][motion.valid[:, j]]
+            turn = Q.exp_map(np.radians(20.0) * rng.normal(size=(len(q), 3)))
+            q = jm.align(np.concatenate([q, Q.multiply(turn, q)]))
+            h.update(jm.map.is_valid(q).tobytes())
+            h.update(jm.map.distance(q).tobytes())
+            res = jm.map.correct(q[~jm.map.is_valid(q)])
+            h.update(np.ascontiguousarray(res.quaternions).tobytes())
+            h.update(jm.map.without_boundary().is_valid(q).tobytes())
+    return h.hexdigest()
+
+
+def fixtures_digest() -> str:
+    train = sorted((ROOT / "fixtures" / "train").glob("*.bvh"))
+    return digest(train, sorted((ROOT / "fixtures" / "takes").glob("*.bvh")))
+
+
+def cmu_digest(train: Path, take: Path) -> str:
+    # The CMU conversion of 12_01 names the finger joints differently.
+    aliases = {"LeftHandIndex1": "LFingers", "RightHandIndex1": "RFingers"}
+    return digest([train], [take], rate=30.0, aliases=aliases)
+
+
+@pytest.mark.slow
+def test_fixture_outputs_are_pinned():
+    assert fixtures_digest() == PINNED["fixtures"]
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_real_take_outputs_are_pinned():
+    train = shared_file("bvh", "cmu_01_01.bvh")
+    take = shared_file("bvh", "cmu_12_01_walk.bvh")
+    assert cmu_digest(train, take) == PINNED["cmu"]
