@@ -46,7 +46,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
-PARTS = ("cold", "batch", "hot", "queries", "pipeline")
+PARTS = ("cold", "batch", "hot", "train", "queries", "pipeline")
 
 
 def _ping_pong(source: Path, n_frames: int, target: Path) -> int:
@@ -109,7 +109,9 @@ def median_of(samples: list[tuple[float, float, float]]) -> dict[str, Any]:
     }
 
 
-def cold_part(tmp: Path, take: Path, train: Path, model: Path, env: dict[str, str], runs: int):
+def cold_part(
+    tmp: Path, take: Path, train: Path | None, model: Path, env: dict[str, str], runs: int
+):
     py = [sys.executable, "-m", "mocap_clean"]
     out: dict[str, Any] = {}
     samples = []
@@ -120,6 +122,8 @@ def cold_part(tmp: Path, take: Path, train: Path, model: Path, env: dict[str, st
         )
     out["clean"] = median_of(samples)
     out["inspect"] = median_of([run_cold([*py, "inspect", str(take)], env) for _ in range(runs)])
+    if train is None:
+        return out
     samples = []
     for r in range(runs):
         dest = tmp / f"cold_model_{r}"
@@ -165,7 +169,7 @@ def _cpu_timed(func):
     return time.process_time() - t0, value
 
 
-def hot_part(take: Path, train: Path, model: Path, runs: int):
+def hot_part(take: Path, train: Path | None, model: Path, runs: int):
     from mocap_clean import ModelSet, clean, read_motion
 
     motion = read_motion(take)
@@ -177,15 +181,15 @@ def hot_part(take: Path, train: Path, model: Path, runs: int):
         loads.append(t_load)
         firsts.append(t_first)
         agains.append(t_again)
-    training = read_motion(train)
-    for _ in range(runs):
+    training = None if train is None else read_motion(train)
+    for _ in range(runs if training is not None else 0):
         trains.append(_cpu_timed(lambda: ModelSet.train([training], seed=0))[0])
     med = statistics.median
     return {
         "load_s": med(loads),
         "first_clean_s": med(firsts),
         "clean_again_s": med(agains),
-        "train_s": med(trains),
+        "train_s": med(trains) if trains else float("nan"),
         "frames": motion.n_frames,
         "modelled_joints": len(models),
     }
@@ -319,6 +323,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tree", type=Path, default=ROOT, help="checkout whose code runs")
     parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {PARTS}")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument(
+        "--model",
+        type=Path,
+        default=None,
+        help="a model of the training take to use (else trained)",
+    )
     args = parser.parse_args(argv)
     if not SOURCE.is_file():
         print(f"needs {SOURCE} (../shared/data beside the project)", file=sys.stderr)
@@ -331,20 +341,18 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_user.") as tmp_name:
         tmp = Path(tmp_name)
         take, train = make_inputs(tmp, args.frames, args.train_frames)
-        model = tmp / "model"
-        py = [sys.executable, "-m", "mocap_clean"]
-        subprocess.run(
-            [*py, "train", str(train), "--out", str(model)],
-            env=env,
-            check=True,
-            stdout=subprocess.DEVNULL,
-        )
+        model = tmp / "model" if args.model is None else args.model.resolve()
+        if args.model is None:
+            py = [sys.executable, "-m", "mocap_clean"]
+            cmd = [*py, "train", str(train), "--out", str(model)]
+            subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
         if "cold" not in skip:
-            res["cold"] = cold_part(tmp, take, train, model, env, args.runs)
+            with_train = None if "train" in skip else train
+            res["cold"] = cold_part(tmp, take, with_train, model, env, args.runs)
         if "batch" not in skip:
             res["batch"] = batch_part(tmp, take, model, env, args.runs)
         if "hot" not in skip:
-            res["hot"] = hot_part(take, train, model, args.runs)
+            res["hot"] = hot_part(take, None if "train" in skip else train, model, args.runs)
         if "queries" not in skip:
             res["queries"] = queries_part(take, model, args.runs)
         if "pipeline" not in skip:

@@ -20,8 +20,8 @@ from tests.conftest import shared_file
 ROOT = Path(__file__).resolve().parents[2]
 
 PINNED = {
-    "fixtures": "",
-    "cmu": "",
+    "fixtures": "a1b8b2a026713f7a66a78340afcf1adcb2cb7143715ddbd33104cbbb72eafcc8",
+    "cmu": "5e6a918507155e1a3991beb1d8080a2ed0810b2ce6c4365826321d8f61375bbb",
 }
 
 
