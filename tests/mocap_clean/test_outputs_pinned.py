@@ -50,7 +50,8 @@ def digest(
         for col in ("distance", "valid", "novel", "corrected", "unresolved", "correction_deg"):
             h.update(np.ascontiguousarray(np.asarray(result.frames[col])).tobytes())
         names = models.check(motion, aliases=aliases)
-        for name, j in zip(names, models.joint_indices(motion, names, aliases=aliases)):
+        columns = models.joint_indices(motion, names, aliases=aliases)
+        for name, j in zip(names, columns, strict=True):
             jm = models[name]
             q = motion.quaternions[:, j][motion.valid[:, j]]
             turn = Q.exp_map(np.radians(20.0) * rng.normal(size=(len(q), 3)))
