@@ -626,3 +626,31 @@ def test_illinois_flags_rows_it_cannot_evaluate():
     )  # fmt: skip
     np.testing.assert_array_equal(failed, [False, True, False])
     assert steps[1] == 1 and hi[1] == 1.0
+
+
+def test_pools_built_on_demand_equal_pools_built_at_once(cone):
+    # A pool is built when a query first reaches its exemplar; in whatever order the rows come,
+    # each equals the one a single query of every centre gives, bitwise.
+    _, _, test, lb = cone
+    ex = LocalBoundary.from_arrays(lb.to_arrays())._region().exemplars
+    size = max(ex.tuning.neighbour_pool, lb.k)
+    whole = pools.build_pool(ex.index, ex.points, size)
+    lazy = pools.LazyPools(ex.index, ex.points, size)
+    rng = np.random.default_rng(3)
+    first = rng.choice(len(ex), size=50, replace=False)
+    part = lazy.get(first)
+    assert lazy.built.sum() == 50
+    np.testing.assert_array_equal(part.members[first], whole.members[first])
+    np.testing.assert_array_equal(part.reach[first], whole.reach[first])
+    full = lazy.get()
+    assert lazy.built.all()
+    np.testing.assert_array_equal(full.members, whole.members)
+    np.testing.assert_array_equal(full.reach, whole.reach)
+    # The test reaches only the pools of the exemplars its slow-path queries are nearest to.
+    fresh = LocalBoundary.from_arrays(lb.to_arrays())
+    valid, dist = fresh.test(test.quaternions)
+    built = fresh._region().exemplars._neighbour_pools[size].built
+    assert 0 < built.sum() < len(ex)
+    ref_valid, ref_dist = lb.test(test.quaternions)
+    np.testing.assert_array_equal(valid, ref_valid)
+    np.testing.assert_array_equal(dist, ref_dist)

@@ -632,3 +632,20 @@ def test_correct_reports_the_usage_winner(fitted: RigidMap, train: np.ndarray) -
     assert res.node is not None
     np.testing.assert_array_equal(res.node, idx)
     assert np.unique(res.node).size / fitted.n_nodes_ == fitted.node_coverage(x)
+
+
+def test_bucket_grid_is_built_on_the_first_paper_test(train: np.ndarray, tmp_path) -> None:
+    # A composed map tests with its boundary: the grid (megabytes of lists) is never built;
+    # the paper's test on it builds the same grid from the saved radius.
+    rm = default_estimator(n_nodes=300, max_epochs=5, seed=0).fit(train)
+    rm.save(tmp_path / "m.npz")
+    loaded = RigidMap.load(tmp_path / "m.npz")
+    x = np.concatenate([quat.random(2000, seed=21), CONE.project(quat.random(2000, seed=22))])
+    loaded.is_valid(x)
+    assert loaded._grid is None and loaded._grid_radius == rm._grid_radius
+    paper = loaded.without_boundary()
+    valid = paper.is_valid(x)
+    assert loaded._grid is not None and paper._grid is loaded._grid
+    assert 0.05 < valid.mean() < 0.95
+    np.testing.assert_array_equal(valid, rm.without_boundary().is_valid(x))
+    np.testing.assert_array_equal(valid, paper.distance(x) <= paper.threshold_)
