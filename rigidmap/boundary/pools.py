@@ -187,7 +187,10 @@ class Exemplars:
     """The exemplars of a fitted boundary, their interior radii and the indexes over them.
 
     The indexes (KD-trees, bucket grid, pools, boundary shell) are built on first use and not
-    saved: they follow from ``points``, ``radius`` and ``tuning``.
+    saved: they follow from ``points``, ``radius`` and ``tuning``. Each exemplar's pools are
+    built when a query first reaches that exemplar (:class:`LazyPools`): saving them all would
+    make a model about eight times larger (272 neighbour indices per exemplar against its four
+    floats and a radius) to spare work a take mostly does not need.
 
     Parameters
     ----------
