@@ -188,9 +188,9 @@ class Exemplars:
 
     The indexes (KD-trees, bucket grid, pools, boundary shell) are built on first use and not
     saved: they follow from ``points``, ``radius`` and ``tuning``. Each exemplar's pools are
-    built when a query first reaches that exemplar (:class:`LazyPools`): saving them all would
-    make a model about eight times larger (272 neighbour indices per exemplar against its four
-    floats and a radius) to spare work a take mostly does not need.
+    built when a query first reaches that exemplar (:class:`LazyPools`): saving them all (272
+    indices per exemplar) would grow a 9 MB model of 26 local maps on 5,550 frames by 80–160 MB
+    to spare work a take mostly does not need.
 
     Parameters
     ----------
