@@ -460,7 +460,8 @@ def report(
 
     tables = read_reports(out_dir)
     written: list[Path] = []
-    not_drawn: list[str] = []
+    not_drawn: list[Any] = []
+    plot_lines: list[str] = []
     if plots is not None:
         from .plots import plot_reports
 
@@ -469,7 +470,7 @@ def report(
         except ImportError:
             raise ConfigError("--plots needs matplotlib: pip install 'mocap-clean[plot]'") from None
         plotted = plot_reports(out_dir, plots, models=model, overwrite=True, reports=tables)
-        written, not_drawn = plotted.written, plotted.lines()
+        written, not_drawn, plot_lines = plotted.written, plotted.not_drawn, plotted.lines()
     page: Path | None = None
     if html_page:
         from .html_report import write_html_report
@@ -499,7 +500,7 @@ def report(
                 "summary": [] if summary is None else summary.to_dict(orient="records"),
                 "manifest": [] if manifest is None else manifest.to_dict(orient="records"),
                 "plots": [str(p) for p in written],
-                "not_drawn": not_drawn,
+                "not_drawn": [vars(n) for n in not_drawn],
                 "html": None if page is None else str(page),
             }
         )
@@ -507,7 +508,7 @@ def report(
         console = _stdout_console()
         print_summary(out_dir, console, reports=tables)
         if plots is not None:
-            for line in not_drawn:
+            for line in plot_lines:
                 console.print(line, markup=False, highlight=False)
             console.print(f"{len(written)} plots in {plots}", markup=False, highlight=False)
         if page is not None:

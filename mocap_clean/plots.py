@@ -53,9 +53,6 @@ class NotDrawn:
     joint: str
     reason: str
 
-    def line(self) -> str:
-        return f"{self.file} {self.joint}: not drawn, {self.reason}"
-
 
 @dataclass
 class PlotSet:
@@ -66,8 +63,16 @@ class PlotSet:
     notes: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
-        """One plain line per note and per joint not drawn."""
-        return [*self.notes, *(n.line() for n in self.not_drawn)]
+        """Plain lines: the notes, then per take a heading and one indented line per joint not
+        drawn (``"  Hips: not tested (...)"``), short enough for 80 columns."""
+        out = list(self.notes)
+        for file in dict.fromkeys(n.file for n in self.not_drawn):
+            rows = [n for n in self.not_drawn if n.file == file]
+            out.append(
+                f"Not drawn in {file} ({len(rows)} {'joint' if len(rows) == 1 else 'joints'}):"
+            )
+            out.extend(f"  {n.joint}: {n.reason}" for n in rows)
+        return out
 
 
 def _figure_classes() -> tuple[Any, Any]:
@@ -270,7 +275,7 @@ def take_figures(take: Take, *, models: ModelSet | None = None) -> tuple[list[An
             figures.append((joint, _joint_figure(take, j, flags, _region(models, joint))))
             continue
         if tested[j] == 0 and gaps[j] == 0:
-            reason = "not tested (the model has no map for it, e.g. the root)"
+            reason = "not tested (no map for it in the model, e.g. the root)"
         elif tested[j] == 0:
             reason = f"all {int(gaps[j])} frames are gaps"
         else:

@@ -458,7 +458,11 @@ def test_report_exit_codes_json_and_plots(tmp_path: Path, model: Path, takes: Pa
     assert {(p.parent.name, p.stem) for p in pngs} == {
         (Path(f).name, j) for f, j in zip(hit["file"], hit["joint"], strict=True)
     }
-    assert all(": not drawn, " in line for line in json.loads(res.stdout)["not_drawn"])
+    not_drawn = json.loads(res.stdout)["not_drawn"]
+    assert {"file", "joint", "reason"} == set(not_drawn[0])  # the root at least
+    assert not {(Path(n["file"]).name, n["joint"]) for n in not_drawn} & {
+        (p.parent.name, p.stem) for p in pngs
+    }
     page = invoke("report", out, "--html", "--json")
     assert page.exit_code == result.exit_code, page.output
     assert Path(json.loads(page.stdout)["html"]) == out / "report.html"

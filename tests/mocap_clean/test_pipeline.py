@@ -243,7 +243,7 @@ def test_report_step_writes_plots_and_the_html_page(tmp_path: Path) -> None:
     assert result.to_dict()["html"] == str(result.html)
     assert all(p.is_relative_to(cleaned / "plots") and p.suffix == ".png" for p in result.plots)
     assert f"report page: {result.html}" in lines
-    assert any(": not drawn, " in ln for ln in lines)  # the root, at least
+    assert any(ln.startswith("Not drawn in ") for ln in lines)  # the root, at least
     assert result.html.read_text().count('class="viewer-data"') == 3
 
 

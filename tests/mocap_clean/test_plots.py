@@ -46,11 +46,13 @@ def test_one_png_per_flagged_joint_and_a_reason_for_every_other(report_folder, t
     skipped = {n.joint for n in result.not_drawn}
     assert skipped == set(take.motion.joint_names) - flagged
     lines = result.lines()
+    assert lines[0] == f"Not drawn in take_01.bvh ({len(skipped)} joints):"
     for joint in skipped:
-        (line,) = [ln for ln in lines if f" {joint}: not drawn, " in ln]
-        assert len(line) < 100
+        (line,) = [ln for ln in lines if ln.startswith(f"  {joint}: ")]
+        assert len(line) <= 80
+    assert len(lines) == 1 + len(skipped)
     # the root is not in the model: it says so
-    assert any("Hips: not drawn, not tested" in ln for ln in lines)
+    assert "  Hips: not tested (no map for it in the model, e.g. the root)" in lines
     with pytest.raises(MocapError, match="overwrite"):
         plot_reports(out, tmp_path / "plots")
 
@@ -203,7 +205,7 @@ def test_twist_before_and_after_coincide_outside_a_180_degree_flip():
     figures, not_drawn = take_figures(_arm_take())
     assert [j for j, _ in figures] == ["Arm"]
     assert {n.joint: n.reason for n in not_drawn} == {
-        "Root": "not tested (the model has no map for it, e.g. the root)",
+        "Root": "not tested (no map for it in the model, e.g. the root)",
         "Hand": "all 40 tested frames inside the model",
     }
     twist_ax = figures[0][1].axes[1]
