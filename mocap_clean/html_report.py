@@ -203,8 +203,11 @@ def viewer_data(take: Take, *, limits: ViewerLimits | None = None) -> dict[str, 
     if before is None:
         data["after_full"] = _b64(after, "<f4")
     elif after is not None:
-        same = (before == after) | (np.isnan(before) & np.isnan(after))
-        cells = np.flatnonzero(~same.all(axis=-1).reshape(-1))
+        # q and −q are one rotation: a track whose sign the reader flipped after a correction
+        # is the input's there.
+        gap = np.isnan(before) & np.isnan(after)
+        same = ((before == after) | gap).all(axis=-1) | ((before == -after) | gap).all(axis=-1)
+        cells = np.flatnonzero(~same.reshape(-1))
         data["after_cells"] = _b64(cells, "<i4")
         data["after_quats"] = _b64(after.reshape(-1, 4)[cells], "<f4")
     else:

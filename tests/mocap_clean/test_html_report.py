@@ -130,6 +130,10 @@ def test_embedded_rotations_are_the_cleaned_ones(page, report_folder):
     r = np.searchsorted(idx, corrected.frame.to_numpy())
     assert set(codes[r, j].tolist()) <= {1, 3, 4} and (codes[r, j] > 0).all()
     assert (codes > 0).sum() == int((frames.corrected | frames.novel | frames.unresolved).sum())
+    # the page carries the input and, beside it, exactly the corrected cells
+    cells = np.frombuffer(base64.b64decode(data["after_cells"]), "<i4")
+    assert len(cells) == int(frames.corrected.sum()) > 0
+    np.testing.assert_array_equal(np.sort(cells), np.sort(r * len(data["joints"]) + np.asarray(j)))
 
 
 def test_long_take_embeds_flagged_spans_with_context(report_folder):
