@@ -25,12 +25,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import __version__
+from . import __version__, glossary
 from .io.atomic import atomic_path
 from .models import ModelSet
 from .motion import mirror_pairs
 from .plots import SPAN_COLOURS, figure_png, take_figures
-from .reports import STATUS_FAILED, SUMMARY_COUNTS, count_rows, read_reports, summarize
+from .reports import (
+    STATUS_FAILED,
+    SUMMARY_COUNTS,
+    count_rows,
+    coverage_messages,
+    read_reports,
+    summarize,
+)
 from .views import (
     Take,
     cell_flags,
@@ -43,11 +50,9 @@ from .views import (
     runs,
 )
 
-__all__ = ["POOR_COVERAGE_SHARE", "ViewerLimits", "viewer_data", "write_html_report"]
+__all__ = ["ViewerLimits", "viewer_data", "write_html_report"]
 
 REPORT_NAME = "report.html"
-#: a joint whose tested frames are outside the model at least this often gets a warning
-POOR_COVERAGE_SHARE = 0.2
 
 
 @dataclass(frozen=True)
@@ -69,20 +74,12 @@ class ViewerLimits:
     max_frames: int = 6000
 
 
-#: the words of the tables, in one place for the page's legend
+#: the words of the tables, defined once in the glossary
 WORDS = {
-    "tested": "cells (frame × joint) with data that the model tested; gaps are not tested",
-    "gaps": "cells with no data in the file; never tested, trained on or filled",
-    "invalid": "tested cells outside the learned region: corrected + unresolved + novel cells "
-    "left as they are",
-    "corrected": "invalid cells pulled back to the boundary of the learned region (a glitch: "
-    "a jump out of the region and back)",
-    "novel": "cells outside the learned region reached by smooth motion: new motion the model "
-    "has not seen, left as it is unless cleaned with --novel correct",
-    "unresolved": "invalid cells the correction could not bring inside the region",
-    "one-sided": "corrected cells of an excursion with a jump on one side only (then a gap or "
-    "the take's edge)",
-}
+    term.replace("_", "-"): glossary.define(term)
+    for term in ("tested", "gaps", "valid", "invalid", "corrected", "unresolved", "novel",
+                 "novel_left", "one_sided", "max_correction_deg")
+}  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ viewer data
@@ -278,6 +275,7 @@ def _warnings(
         out.extend(f"{t.relative}: {n}" for n in t.notes)
     if summary is None or not len(summary):
         return out
+    out.extend(coverage_messages(summary))
     for file, rows in summary.groupby("file", sort=False):
         name = names.get(file, Path(str(file)).name)
         bad = rows[rows["unresolved"] > 0]
@@ -288,20 +286,6 @@ def _warnings(
             out.append(
                 f"{name}: {int(bad['unresolved'].sum())} cells unresolved (left outside the "
                 f"learned region): {joints}"
-            )
-        share = rows["invalid"] / rows["tested"].where(rows["tested"] > 0)
-        poor = rows.assign(share=share)[share >= POOR_COVERAGE_SHARE].sort_values(
-            "share", ascending=False, kind="stable"
-        )
-        if len(poor):
-            joints = ", ".join(
-                f"{j} {s:.0%}" for j, s in zip(poor["joint"], poor["share"], strict=True)
-            )
-            out.append(
-                f"{name}: the model covers this take poorly: {len(poor)} of {len(rows)} joints "
-                f"have {POOR_COVERAGE_SHARE:.0%} or more of their tested frames outside it "
-                f"({joints}). Their novel cells are left as they are; train on takes that "
-                "include such motion."
             )
     return out
 
