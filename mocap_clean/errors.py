@@ -15,19 +15,9 @@ __all__ = [
 ]
 
 
-class MocapError(ValueError):
-    """A problem with the user's input: a file, a model, a configuration.
-
-    The message names where the problem is: ``file:line:`` or ``file: frame N, joint J:`` prefixes
-    are added from the keyword arguments, so every raise site gives the same one-line form.
-
-    Parameters
-    ----------
-    message : str
-        What is wrong, in one line.
-    file, line, frame, joint : optional
-        Where. ``line`` is 1-based (as an editor shows it); ``frame`` is 0-based.
-    """
+class _Located:
+    """Where a problem is, as the message's prefix: ``file:line:`` or ``file: frame N, joint J:``
+    (shared by the errors and the warnings, so both read the same)."""
 
     def __init__(
         self,
@@ -43,7 +33,7 @@ class MocapError(ValueError):
         self.line = line
         self.frame = frame
         self.joint = joint
-        super().__init__(self._format())
+        super().__init__(self._format())  # type: ignore[call-arg]
 
     def _format(self) -> str:
         where = ""
@@ -64,6 +54,21 @@ class MocapError(ValueError):
         return where + self.reason
 
 
+class MocapError(_Located, ValueError):
+    """A problem with the user's input: a file, a model, a configuration.
+
+    The message names where the problem is: ``file:line:`` or ``file: frame N, joint J:`` prefixes
+    are added from the keyword arguments, so every raise site gives the same one-line form.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, in one line.
+    file, line, frame, joint : optional
+        Where. ``line`` is 1-based (as an editor shows it); ``frame`` is 0-based.
+    """
+
+
 class ParseError(MocapError):
     """A file that cannot be read: malformed, truncated, or not the format its name says."""
 
@@ -80,24 +85,8 @@ class ConfigError(MocapError):
     """A bad option, pipeline file or segment tree."""
 
 
-class MocapWarning(UserWarning):
+class MocapWarning(_Located, UserWarning):
     """A file read with a tolerated defect; the message names the file and where, as MocapError does."""
-
-    def __init__(
-        self,
-        message: str,
-        *,
-        file: str | PathLike[str] | None = None,
-        line: int | None = None,
-        frame: int | None = None,
-        joint: str | None = None,
-    ) -> None:
-        self.reason = message
-        self.file = None if file is None else str(file)
-        self.line = line
-        self.frame = frame
-        self.joint = joint
-        super().__init__(MocapError._format(self))  # type: ignore[arg-type]
 
 
 def one_line(exc: BaseException) -> str:
