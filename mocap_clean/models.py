@@ -50,6 +50,7 @@ from .training import (
     joint_task,
     run_tasks,
     set_threshold,
+    warm_kernels,
 )
 
 if TYPE_CHECKING:
@@ -435,6 +436,7 @@ class ModelSet:
         fitted: dict[str, tuple[Any, float]] = {}
         for name, rm, seconds in run_tasks(tasks, n_jobs, pool, progress):
             fitted[name] = (rm, seconds)
+        warm_kernels([rm for rm, _ in fitted.values()])
 
         models: dict[str, JointModel] = {}
         joint_entries: dict[str, Any] = {}

@@ -65,6 +65,7 @@ __all__ = [
     "joint_task",
     "run_tasks",
     "set_threshold",
+    "warm_kernels",
 ]
 
 #: A joint whose training frames all lie within this angle (degrees) of the reference is "constant".
@@ -165,6 +166,27 @@ def _fit(task: JointTask) -> tuple[str, Any, float]:
     if task.floor_rad > 0.0 and float(rm.threshold_) < task.floor_rad:
         set_threshold(rm, task.floor_rad)
     return task.name, rm, time.perf_counter() - t0
+
+
+def warm_kernels(maps: Sequence[Any]) -> None:
+    """Run the test and the correction of one map of each method on a few rotations near it and
+    far from it, so that the compiled kernels a first ``clean`` needs are in numba's on-disk cache
+    already (a fresh install otherwise compiles them in every worker of the first clean, for
+    tens of seconds). Costs milliseconds once they are cached; changes nothing in the maps but
+    the search structures they build on first use."""
+    seen: set[bool] = set()  # one composed map and one paper map at most
+    rng = np.random.default_rng(0)
+    for rm in maps:
+        composed = getattr(rm, "boundary_", None) is not None
+        if composed in seen:
+            continue
+        seen.add(composed)
+        w = np.asarray(rm.weights_, dtype=np.float64)[:32]
+        axis = rng.normal(size=(len(w), 3))
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        half = np.radians(rng.uniform(2.0, 60.0, size=len(w)))[:, None] / 2.0
+        turn = np.concatenate([np.cos(half), axis * np.sin(half)], axis=1)
+        rm.correct(np.concatenate([w, Q.multiply(turn, w)]))
 
 
 def _threads_are_safe() -> bool:
