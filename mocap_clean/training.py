@@ -35,6 +35,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -170,10 +171,9 @@ def _fit(task: JointTask) -> tuple[str, Any, float]:
 
 def warm_kernels(maps: Sequence[Any]) -> None:
     """Run the test and the correction of one map of each method on a few rotations near it and
-    far from it, so that the compiled kernels a first ``clean`` needs are in numba's on-disk cache
-    already (a fresh install otherwise compiles them in every worker of the first clean, for
-    tens of seconds). Costs milliseconds once they are cached; changes nothing in the maps but
-    the search structures they build on first use."""
+    far from it, unless numba's on-disk cache holds their kernels already: a fresh install
+    otherwise compiles them in every worker of its first ``clean``, for tens of seconds. Changes
+    nothing in the maps but the search structures they build on first use."""
     seen: set[bool] = set()  # one composed map and one paper map at most
     rng = np.random.default_rng(0)
     for rm in maps:
@@ -181,12 +181,26 @@ def warm_kernels(maps: Sequence[Any]) -> None:
         if composed in seen:
             continue
         seen.add(composed)
+        if _cached(composed):
+            continue  # loading them here would only add their load time to every training
         w = np.asarray(rm.weights_, dtype=np.float64)[:32]
         axis = rng.normal(size=(len(w), 3))
         axis /= np.linalg.norm(axis, axis=1, keepdims=True)
         half = np.radians(rng.uniform(2.0, 60.0, size=len(w)))[:, None] / 2.0
         turn = np.concatenate([np.cos(half), axis * np.sin(half)], axis=1)
         rm.correct(np.concatenate([w, Q.multiply(turn, w)]))
+
+
+def _cached(composed: bool) -> bool:
+    """Whether the last kernel the method's correction compiles has an on-disk cache index."""
+    from rigidmap.boundary import search
+    from rigidmap.neighbours import kernels
+
+    sentinel = search._pool_eval_rows if composed else kernels.grid_any_within
+    try:
+        return Path(sentinel._cache._cache_file._index_path).is_file()
+    except AttributeError:  # another numba's internals, or a kernel without a cache
+        return False
 
 
 def _threads_are_safe() -> bool:
