@@ -37,7 +37,7 @@ from typing import Any
 import pandas as pd
 
 from . import __version__
-from .cleanup import NOVEL_MODES, clean
+from .cleanup import NOVEL_MODES, clean, clean_stretches
 from .engines import Engine, make_engine, run_tasks
 from .errors import ConfigError, MocapError, one_line
 from .io import normalise_read_options, read_motion, write_motion
@@ -83,8 +83,9 @@ class BatchResult:
     out_dir : Path
     manifest : DataFrame
         One row per input file: ``file, sha256, status, error, output, seconds, config_hash,
-        tool_version`` (``output`` is relative to ``out_dir``; for a failed file it names an
-        earlier run's output still on disk, else it is empty). ``status`` is ``"ok"`` (cleaned),
+        tool_version, model, training`` (``output`` is relative to ``out_dir``; for a failed file
+        it names an earlier run's output still on disk, else it is empty; ``model``: the model
+        folder(s) that cleaned it; ``training``: ``"given"``, or how it was self-trained). ``status`` is ``"ok"`` (cleaned),
         ``"skipped"`` (up to date), ``"failed"``, or ``"planned"`` in a dry run.
     frames : DataFrame
         The per-(file, frame, joint) table of every cleaned or skipped file.
@@ -242,10 +243,17 @@ class _Task:
     config_hash: str
     read_options: tuple[tuple[str, Any], ...]
     overwrite: bool
+    #: (model folder, its hash, first frame, end frame) per stretch, for a file cleaned by
+    #: several models (self-training); empty: the batch's model cleans the whole file.
+    pieces: tuple[tuple[str, str, int, int], ...] = ()
+    #: How the model that cleans the file was trained, for the manifest.
+    training: str = "given"
 
 
 _WORKER_LOCK = threading.Lock()
 _WORKER_MODELS: dict[tuple[str, str], Any] = {}
+#: Model sets a worker keeps loaded (a self-trained batch cleans with one per fold).
+_WORKER_KEEP = 8
 
 
 def _worker_models(model_dir: str, model_hash: str) -> Any:
@@ -260,7 +268,8 @@ def _worker_models(model_dir: str, model_hash: str) -> Any:
                     "the model changed while the batch was running; run the batch again",
                     file=model_dir,
                 )
-            _WORKER_MODELS.clear()
+            while len(_WORKER_MODELS) >= _WORKER_KEEP:
+                del _WORKER_MODELS[next(iter(_WORKER_MODELS))]
             _WORKER_MODELS[key] = models
         return models
 
@@ -284,6 +293,8 @@ def _manifest_row(task: _Task, status: str, error: str | None, seconds: float) -
         "seconds": float(seconds),
         "config_hash": task.config_hash,
         "tool_version": __version__,
+        "model": ", ".join(sorted({p[0] for p in task.pieces})) or task.model_dir,
+        "training": task.training,
     }
 
 
@@ -320,17 +331,15 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
     limit_threads()
     t0 = time.perf_counter()
     try:
-        models = _worker_models(task.model_dir, task.model_hash)
         motion = read_motion(task.input, **dict(task.read_options))
         joints = list(task.joints) if task.joints is not None else None
-        result = clean(
-            motion,
-            models,
-            halvings=task.halvings,
-            joints=joints,
-            file=task.label,
-            novel=task.novel,
-        )
+        options = {"halvings": task.halvings, "joints": joints, "file": task.label}
+        if task.pieces:
+            stretches = [(_worker_models(d, h), a, b) for d, h, a, b in task.pieces]
+            result = clean_stretches(motion, stretches, novel=task.novel, **options)
+        else:
+            models = _worker_models(task.model_dir, task.model_hash)
+            result = clean(motion, models, novel=task.novel, **options)
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
         output.parent.mkdir(parents=True, exist_ok=True)
@@ -432,6 +441,8 @@ def clean_batch(
     recursive: bool = True,
     read_options: Mapping[str, Mapping[str, Any]] | None = None,
     max_tasks_per_child: int = 100,
+    pieces: Mapping[str, Sequence[tuple[str, str, int, int]]] | None = None,
+    training: Mapping[str, str] | None = None,
 ) -> BatchResult:
     """Clean every motion file of ``inputs`` with the model set in ``model_dir``.
 
@@ -470,6 +481,13 @@ def clean_batch(
         Reader keyword arguments per input suffix, e.g. ``{".c3d": {"kind": "angles"}}``.
     max_tasks_per_child : int
         Files a pool worker cleans before it is replaced by a fresh process.
+    pieces : mapping, optional
+        Absolute input path → ``(model folder, model hash, start, stop)`` stretches: that file is
+        cleaned by these models, each on its frames ``start:stop``
+        (:func:`mocap_clean.cleanup.clean_stretches`), instead of ``model_dir``'s
+        (:func:`mocap_clean.selftrain.self_clean`). Their hashes enter the file's configuration hash.
+    training : mapping, optional
+        Absolute input path → how its models were trained (the manifest's ``training``).
 
     Returns
     -------
@@ -518,7 +536,10 @@ def clean_batch(
         read_options=(),
         overwrite=True,
     )
-    plan = _plan(files, outputs, template, options, _read_previous(out_dir), force, overwrite)
+    plan = _plan(
+        files, outputs, template, options, _read_previous(out_dir), force, overwrite,
+        pieces or {}, training or {},
+    )  # fmt: skip
     if dry_run:
         plan.rows.update({t.index: _manifest_row(t, STATUS_PLANNED, None, 0.0) for t in plan.tasks})
 
@@ -610,6 +631,8 @@ def _plan(
     previous: pd.DataFrame | None,
     force: bool,
     overwrite: bool,
+    pieces: Mapping[str, Sequence[tuple[str, str, int, int]]],
+    training: Mapping[str, str],
 ) -> _Plan:
     """Hash every input and decide which need cleaning (up-to-date outputs are skipped).
 
@@ -641,6 +664,15 @@ def _plan(
             sha256=sha,
             read_options=tuple(sorted(options.get(f.path.suffix.lower(), {}).items())),
         )
+        own = tuple(tuple(p) for p in pieces.get(str(f.path.absolute()), ()))
+        if own:
+            text = json.dumps([template.config_hash, [[h, a, b] for _, h, a, b in own]])
+            task = dataclasses.replace(
+                task,
+                pieces=own,  # type: ignore[arg-type]
+                config_hash=hashlib.sha256(text.encode()).hexdigest()[:16],
+                training=training.get(str(f.path.absolute()), "self-trained"),
+            )
         exists = out.exists()
         if prev is not None and exists:
             plan.owned.add(i)
@@ -648,7 +680,7 @@ def _plan(
             prev is not None
             and prev["status"] in (STATUS_CLEANED, STATUS_SKIPPED)
             and prev["sha256"] == sha
-            and prev["config_hash"] == template.config_hash
+            and prev["config_hash"] == task.config_hash
             and exists
         )
         if up_to_date and not force:

@@ -13,6 +13,7 @@ cells (they stay ``novel`` True in the table, so they can be told from corrected
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from collections.abc import Mapping, Sequence
@@ -36,7 +37,14 @@ from rigidmap.temporal import (
 from .models import ModelSet
 from .motion import Motion, mirror_pairs
 
-__all__ = ["FRAMES_DTYPES", "NOVEL_MODES", "CleanResult", "clean", "node_coverage"]
+__all__ = [
+    "FRAMES_DTYPES",
+    "NOVEL_MODES",
+    "CleanResult",
+    "clean",
+    "clean_stretches",
+    "node_coverage",
+]
 
 #: What :func:`clean` does with novel cells: ``"report"`` (report them, leave them as they are;
 #: the default) or ``"correct"`` (correct them with the map's correction, still marked novel).
@@ -285,6 +293,79 @@ def clean(
         "correct_novel": correct_novel,
     }
     return CleanResult(motion=cleaned, frames=table, coverage=cov, temporal=record)
+
+
+def clean_stretches(
+    motion: Motion,
+    stretches: Sequence[tuple[ModelSet, int, int]],
+    **options: object,
+) -> CleanResult:
+    """Clean each stretch of frames of ``motion`` with its own model set.
+
+    Each model cleans the whole take (the temporal rule sees the frames around its stretch), and
+    only its stretch ``start:stop`` is kept: a take is cleaned by models that did not see the
+    stretch being cleaned (:mod:`mocap_clean.selftrain`).
+
+    Parameters
+    ----------
+    motion : Motion
+    stretches : sequence of (ModelSet, int, int)
+        Model set, first frame and end frame (exclusive); together they cover every frame once,
+        and the model sets model the same joints.
+    **options
+        Passed to :func:`clean`.
+
+    Returns
+    -------
+    CleanResult
+        As :func:`clean`; ``coverage`` is that of the model of the longest stretch.
+
+    Raises
+    ------
+    ValueError
+        When the stretches do not cover the frames once or their models differ in joints.
+    """
+    order = sorted(stretches, key=lambda s: s[1])
+    bounds = [(int(a), int(b)) for _, a, b in order]
+    if (
+        not order
+        or bounds[0][0] != 0
+        or bounds[-1][1] != motion.n_frames
+        or any(b0[1] != b1[0] for b0, b1 in itertools.pairwise(bounds))
+    ):
+        raise ValueError(f"stretches {bounds} do not cover frames 0..{motion.n_frames} once")
+    if len(order) == 1:
+        return clean(motion, order[0][0], **options)  # type: ignore[arg-type]
+    results = [clean(motion, models, **options) for models, _, _ in order]  # type: ignore[arg-type]
+    n_j = len(results[0].frames) // max(motion.n_frames, 1)
+    joints = {tuple(r.frames["joint"].iloc[:n_j]) for r in results}
+    if len(joints) != 1:
+        raise ValueError("the stretches' model sets do not model the same joints")
+    table = pd.concat(
+        [r.frames.iloc[a * n_j : b * n_j] for r, (a, b) in zip(results, bounds, strict=True)],
+        ignore_index=True,
+    )
+    names = list(results[0].frames["joint"].iloc[:n_j])
+    aliases = options.get("aliases")
+    cols = np.asarray(order[0][0].joint_indices(motion, names, aliases=aliases), dtype=np.int64)  # type: ignore[arg-type]
+    cells_f, cells_j, cells_q = [], [], []
+    for r, (a, b) in zip(results, bounds, strict=True):
+        # The table says which cells were corrected (the input's own `changed` may be set).
+        fix = r.frames["corrected"].to_numpy()[a * n_j : b * n_j].reshape(b - a, n_j)
+        f, k = np.nonzero(fix)
+        cells_f.append(f + a)
+        cells_j.append(cols[k])
+        cells_q.append(r.motion.quaternions[f + a, cols[k]])
+    cleaned = motion.replace_rotations(
+        np.concatenate(cells_f), np.concatenate(cells_j), np.concatenate(cells_q)
+    )
+    longest = int(np.argmax([b - a for a, b in bounds]))
+    return CleanResult(
+        motion=cleaned,
+        frames=table,
+        coverage=results[longest].coverage,
+        temporal=results[longest].temporal,
+    )
 
 
 def _correct_novel(novel: str, correct_novel: bool | None) -> bool:

@@ -344,8 +344,15 @@ def train(
 @command()
 def clean(
     inputs: Annotated[list[Path], typer.Argument(help="Files and/or folders to clean.")],
-    model: Annotated[Path, typer.Option("--model", help="A model folder from `train`.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder: cleaned files + reports.")],
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            "--model",
+            help="A model folder from `train`. Without it the inputs train on themselves "
+            "(each take cleaned by models that did not see it; the model saved in OUT/model).",
+        ),
+    ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
     engine: Annotated[
         Engine, typer.Option(help="process (a local pool) or dask (a Dask cluster).")
@@ -362,13 +369,11 @@ def clean(
     json_out: JsonFlag = False,
     read_option: ReadOption = None,
 ) -> None:
-    """Clean files with a trained model; write the cleaned files and parquet reports to --out."""
+    """Clean files with a trained model, or with none (self-trained); write the cleaned files and
+    parquet reports to --out."""
     from .batch import clean_batch
 
-    result = clean_batch(
-        inputs,
-        model,
-        out,
+    options = dict(
         workers=workers,
         engine=engine.value,
         scheduler=scheduler,
@@ -380,6 +385,10 @@ def clean(
         novel=novel.value,
         read_options=_read_options(read_option),
     )
+    if model is None:
+        result = _self_clean(inputs, out, options, json_out)
+    else:
+        result = clean_batch(inputs, model, out, **options)
     for file, error in result.failures:
         typer.echo(f"failed: {file}: {error}", err=True)
     if json_out:
@@ -387,6 +396,30 @@ def clean(
     else:
         _print_batch(result, _stdout_console())
     raise typer.Exit(result.exit_code)
+
+
+def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: bool) -> Any:
+    """``clean`` without ``--model``: train on the inputs, clean them (:mod:`.selftrain`)."""
+    from .selftrain import self_clean
+
+    console = _stdout_console()
+    say = (lambda line: None) if quiet else (lambda line: console.print(line, markup=False))
+    say(f"no --model: training on the inputs themselves (models in {out / 'model'})")
+    dry_run = options.pop("dry_run")
+    done = self_clean(inputs, out, dry_run=dry_run, log=say, **options)
+    if done.batch is None:
+        if quiet:
+            _print_json({"dry_run": True, "self_trained": True, "planned": done.planned_files})
+        say(f"dry run: would self-train and clean {len(done.planned_files)} files into {out}")
+        raise typer.Exit(0)
+    for label, info in done.trained.items():
+        say(
+            f"{label}: self-trained on {info['takes']} takes, {info['folds']} folds, "
+            f"{info['rounds']} round{'s' if info['rounds'] != 1 else ''}, "
+            f"{info['left_out_cells']} cells left out as glitches ({info['seconds']:.1f} s); "
+            f"reuse with --model {out / label}"
+        )
+    return done.batch
 
 
 def _print_batch(result: Any, console: Any) -> None:

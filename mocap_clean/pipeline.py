@@ -7,8 +7,12 @@ pipeline does at least one of train and clean)::
     c3d = { kind = "angles" }       # e.g. Plug-in-Gait angle points; or { tree = "my_tree.toml" }
 
     [train]
-    inputs = ["../fixtures/train"]  # files and/or folders (recursive)
-    model = "../out/model"          # the model folder written
+    inputs = ["../fixtures/train"]  # files and/or folders (recursive); omitted: the [clean]
+                                    # inputs train on themselves (mocap_clean.selftrain), the
+                                    # model saved in <[clean] out>/model
+    model = "../out/model"          # the model folder written (not with self-training)
+    folds = 3                       # self-training only: folds of takes (of time for one take)
+    rounds = 2                      # self-training only: most rounds of leaving glitches out
     method = "local"                # "local" (the local boundary, the default) or "paper"
     joints = []                     # joints to model (default: all but the root)
     exclude = []                    # joints not to model
@@ -24,7 +28,8 @@ pipeline does at least one of train and clean)::
     [clean]
     inputs = ["../fixtures/takes"]
     out = "../out/cleaned"
-    model = "..."                   # only without [train]: the model to use
+    model = "..."                   # only without [train]: the model to use (omitted: the
+                                    # inputs train on themselves, as [train] without inputs)
     workers = 2
     engine = "process"              # or "dask"
     scheduler = "tcp://host:8786"   # dask only; default a local cluster
@@ -62,6 +67,7 @@ from .io.hashing import file_sha256
 from .models import MANIFEST_NAME, METHODS, ModelSet, build_map, canonical_method
 from .progress import FileProgress, JointProgress
 from .reports import STATUS_CLEANED, STATUS_PLANNED, STATUS_SKIPPED, plot_reports, print_summary
+from .selftrain import SelfTraining, self_clean
 
 __all__ = [
     "CleanStep",
@@ -350,7 +356,7 @@ def train_model(
 # ---------------------------------------------------------------------------- pipeline file
 @dataclass
 class TrainStep:
-    inputs: list[Path]
+    inputs: list[Path] | None  # None: the clean step's inputs train on themselves
     model: Path
     method: str = "local"
     joints: list[str] | None = None
@@ -360,6 +366,7 @@ class TrainStep:
     seed: int = 0
     jobs: int | None = None
     map_params: dict[str, Any] = field(default_factory=dict)
+    self_training: SelfTraining = field(default_factory=SelfTraining)
 
 
 @dataclass
@@ -373,6 +380,7 @@ class CleanStep:
     halvings: int = 20
     joints: list[str] | None = None
     novel: str = "report"
+    self_trained: bool = False  # no model given: the inputs train on themselves
 
 
 @dataclass
@@ -546,9 +554,15 @@ def _train_section(p: Path, data: Any) -> TrainStep:
     for key in map_table.data:
         if key not in allowed:
             map_table.fail(key, f"unknown map parameter (expected one of {', '.join(allowed)})")
+    own = "inputs" not in t.data  # self-training: the [clean] inputs train on themselves
+    if own and "exclude" in t.data:
+        t.fail("exclude", "is not used without inputs (self-training); list the joints instead")
+    if own and "model" in t.data:
+        t.fail("model", "is not used without inputs: self-training saves its model in "
+               "<[clean] out>/model")  # fmt: skip
     train = TrainStep(
-        inputs=[_rel(x) for x in t.paths("inputs")],
-        model=_rel(t.path("model")),
+        inputs=None if own else [_rel(x) for x in t.paths("inputs")],
+        model=Path() if own else _rel(t.path("model")),
         method=_method(t),
         joints=t.strings("joints") or None,
         exclude=t.strings("exclude") or [],
@@ -558,6 +572,10 @@ def _train_section(p: Path, data: Any) -> TrainStep:
         jobs=t.integer("jobs", 0, 0) or None,
         map_params=dict(map_table.data),
     )
+    folds, rounds = t.integer("folds", 3, 2), t.integer("rounds", 2, 1)
+    if not own and ("folds" in t.data or "rounds" in t.data):
+        t.fail("folds" if "folds" in t.data else "rounds", "is for self-training (no inputs)")
+    train.self_training = SelfTraining(folds=folds, time_folds=folds, max_rounds=rounds)
     t.done(subtables=("map",))
     return train
 
@@ -565,14 +583,17 @@ def _train_section(p: Path, data: Any) -> TrainStep:
 def _clean_section(p: Path, data: Any, train: TrainStep | None) -> CleanStep:
     c = _Table(p, "clean", data)
     model = c.path("model", None)
-    if model is None and train is None:
-        c.fail("model", "is required when the pipeline has no [train] section")
     if model is not None and train is not None:
         c.fail("model", "is set by [train] model; remove it from [clean]")
+    out = _rel(c.path("out"))
+    own = (model is None and train is None) or (train is not None and train.inputs is None)
+    if model is None and train is not None and not own:
+        model = train.model
     clean = CleanStep(
         inputs=[_rel(x) for x in c.paths("inputs")],
-        out=_rel(c.path("out")),
-        model=_rel(model) if model is not None else train.model,  # type: ignore[union-attr]
+        out=out,
+        model=out / "model" if own else _rel(model),  # type: ignore[arg-type]
+        self_trained=own,
         workers=c.integer("workers", 2, 1),
         engine=c.string("engine", "process", choices=ENGINES),
         scheduler=c.string("scheduler", None),
@@ -668,7 +689,14 @@ def run_pipeline(
     pipe = load_pipeline(path)
     result = PipelineResult(pipeline=pipe)
     say = log or (lambda line: None)
-    if pipe.train is not None:
+    if pipe.clean is not None and pipe.clean.self_trained:
+        result.clean = _run_self_trained(pipe, force, dry_run, overwrite, progress, say, result)
+        if result.clean is None:
+            return result
+    elif pipe.train is not None and pipe.train.inputs is None:
+        raise ConfigError("[train] without inputs needs a [clean] section to train on",
+                          file=pipe.path)  # fmt: skip
+    elif pipe.train is not None:
         t = pipe.train
         result.train = train_model(
             t.inputs,
@@ -688,7 +716,7 @@ def run_pipeline(
             read_options=pipe.read_options,
         )
         say(f"model {t.model}: {result.train.status} ({len(result.train.files)} training files)")
-    if pipe.clean is not None:
+    if pipe.clean is not None and not pipe.clean.self_trained:
         c = pipe.clean
         if dry_run and not c.model.exists():
             # Nothing to plan against yet: list what would be cleaned.
@@ -712,7 +740,8 @@ def run_pipeline(
             progress=progress,
             read_options=pipe.read_options,
         )
-        b = result.clean
+    if pipe.clean is not None and result.clean is not None:
+        c, b = pipe.clean, result.clean
         say(
             f"cleaned into {c.out}: {b.count(STATUS_CLEANED)} cleaned, "
             f"{b.count(STATUS_SKIPPED)} up to date, {b.n_failed} failed, "
@@ -736,3 +765,38 @@ def run_pipeline(
             )
             say(f"{len(result.plots)} plots in {plots_dir}")
     return result
+
+
+def _run_self_trained(
+    pipe: Pipeline,
+    force: bool,
+    dry_run: bool,
+    overwrite: bool,
+    progress: bool,
+    say: Callable[[str], None],
+    result: PipelineResult,
+) -> BatchResult | None:
+    """The clean step of a pipeline whose inputs train on themselves (:func:`self_clean`)."""
+    c, t = pipe.clean, pipe.train
+    assert c is not None
+    train_options: dict[str, Any] = {}
+    settings = SelfTraining()
+    if t is not None:
+        train_options = {
+            "method": t.method, "exclude_root": t.exclude_root, "max_patterns": t.max_patterns,
+            "seed": t.seed, "n_jobs": t.jobs, **t.map_params,
+        }  # fmt: skip
+        if t.joints is not None:
+            train_options["joints"] = t.joints
+        settings = t.self_training
+    say(f"no model given: the inputs train on themselves (models in {c.out / 'model'})")
+    done = self_clean(
+        c.inputs, c.out, settings=settings, train_options=train_options,
+        read_options=pipe.read_options, dry_run=dry_run, log=say, workers=c.workers,
+        engine=c.engine, scheduler=c.scheduler, force=force, overwrite=overwrite,
+        halvings=c.halvings, joints=c.joints, novel=c.novel, progress=progress,
+    )  # fmt: skip
+    if done.batch is None:
+        result.planned_files = done.planned_files
+        say(f"would self-train and clean {len(done.planned_files)} files into {c.out}")
+    return done.batch

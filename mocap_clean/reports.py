@@ -103,6 +103,8 @@ SCHEMAS: dict[str, pa.Schema] = {
             ("seconds", pa.float64()),
             ("config_hash", pa.string()),
             ("tool_version", pa.string()),
+            ("model", pa.string()),
+            ("training", pa.string()),
         ]
     ),
 }

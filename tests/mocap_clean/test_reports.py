@@ -107,6 +107,8 @@ def _manifest() -> pd.DataFrame:
             "seconds": [0.5, 0.25, 0.01],
             "config_hash": ["abc"] * 3,
             "tool_version": [__version__] * 3,
+            "model": ["model"] * 3,
+            "training": ["given"] * 3,
         }
     )
 
@@ -125,6 +127,7 @@ def test_column_lists_follow_the_design():
     assert FRAMES_COLUMNS == list(FRAMES_DTYPES)  # the schema and clean()'s table agree
     assert MANIFEST_COLUMNS == [
         "file", "sha256", "status", "error", "output", "seconds", "config_hash", "tool_version",
+        "model", "training",
     ]  # fmt: skip
 
 

@@ -1,0 +1,292 @@
+"""Self-training: a folder cleaned with models trained on itself, each take held out."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mocap_clean import ConfigError, ModelSet, read_motion
+from mocap_clean.cleanup import clean, clean_stretches
+from mocap_clean.pipeline import load_pipeline, run_pipeline
+from mocap_clean.selftrain import (
+    SelfTraining,
+    fold_stretches,
+    fold_training_takes,
+    self_clean,
+    self_train,
+    skeleton_key,
+    temporal_glitches,
+)
+from rigidmap import quaternion as Q
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = ROOT / "fixtures"
+#: Small maps: the fixtures' tracks are smooth and short.
+SMALL = {"n_nodes": 100, "max_epochs": 5, "n_jobs": 1, "seed": 0}
+
+
+def _truth() -> set[tuple[str, int, str]]:
+    with open(FIXTURES / "corruptions.csv", newline="") as fh:
+        return {(Path(r["file"]).name, int(r["frame"]), r["joint"]) for r in csv.DictReader(fh)}
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A session folder: the fixture takes (take_01 with known glitches) and the clean
+    training takes, side by side, with no model."""
+    folder = tmp_path_factory.mktemp("session")
+    for f in [
+        *sorted((FIXTURES / "takes").glob("*.bvh")),
+        *sorted((FIXTURES / "train").glob("*.bvh")),
+    ]:
+        shutil.copy(f, folder / f.name)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cleaned(session: Path, tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("out") / "cleaned"
+    lines: list[str] = []
+    done = self_clean(
+        [session], out, train_options=SMALL, workers=1, progress=False, log=lines.append
+    )
+    return out, done, lines
+
+
+def test_folder_without_model_corrects_the_known_glitches(cleaned):
+    out, done, _ = cleaned
+    f = done.batch.frames
+    got = {
+        (Path(a).name, int(b), c)
+        for a, b, c in f.loc[f["corrected"], ["file", "frame", "joint"]].itertuples(index=False)
+    }
+    assert got == _truth()  # the corrections are exactly the listed corruptions
+    # The corrected cells land near the take before corruption.
+    fixed = read_motion(out / "take_01.bvh")
+    truth = read_motion(FIXTURES / "truth" / "take_01_clean.bvh")
+    bad = read_motion(FIXTURES / "takes" / "take_01.bvh")
+    for _, frame, joint in _truth():
+        j = fixed.joint_index(joint)
+        now = Q.angle(fixed.quaternions[frame, j], truth.quaternions[frame, j])
+        was = Q.angle(bad.quaternions[frame, j], truth.quaternions[frame, j])
+        assert now < was
+
+
+def test_clean_takes_are_written_back_unchanged(cleaned, session: Path):
+    out, done, _ = cleaned
+    for name in ("take_02.bvh", "train_01.bvh", "train_04.bvh"):
+        assert (out / name).read_bytes() == (session / name).read_bytes()
+    assert (done.batch.manifest["status"] == "ok").all()
+
+
+def test_the_model_is_saved_for_reuse_and_the_manifest_says_how(cleaned):
+    out, done, lines = cleaned
+    assert done.models == {"model": out / "model"}
+    models = ModelSet.load(out / "model")
+    record = models.manifest["self_training"]
+    assert record["rounds"] == done.trained["model"]["rounds"] >= 1
+    assert record["folds"] == 3 and len(record["takes"]) == 6
+    for k in (1, 2, 3):
+        assert ModelSet.load(out / "model" / "folds" / f"fold_{k}").manifest["self_training"] == {
+            "fold": k,
+            "of": 3,
+        }
+    manifest = pd.read_parquet(out / "manifest.parquet")
+    assert manifest["training"].str.startswith("self-trained (model, fold").all()
+    assert manifest["training"].str.contains("round").all()
+    assert manifest["model"].str.contains("folds").all()
+    assert any("self-training on 6 take" in line for line in lines)
+    assert any(line.startswith("round 1:") for line in lines)
+
+
+def test_reuse_of_the_saved_model_finds_the_same_glitches(cleaned, session: Path):
+    out, _, _ = cleaned
+    models = ModelSet.load(out / "model")
+    res = clean(read_motion(session / "take_01.bvh"), models, file="take_01.bvh")
+    f = res.frames
+    got = {
+        ("take_01.bvh", int(a), b)
+        for a, b in f.loc[f["corrected"], ["frame", "joint"]].itertuples(index=False)
+    }
+    assert got == _truth()
+
+
+def test_a_second_run_skips_every_file(cleaned, session: Path):
+    out, _, _ = cleaned
+    again = self_clean([session], out, train_options=SMALL, workers=1, progress=False)
+    assert (again.batch.manifest["status"] == "skipped").all()  # seeded: the same models
+
+
+# ------------------------------------------------------------------------ the pieces
+def test_temporal_glitches_marks_the_listed_glitches_without_a_model():
+    m = read_motion(FIXTURES / "takes" / "take_01.bvh")
+    marked = temporal_glitches(m)
+    for _, frame, joint in _truth():
+        assert marked[frame, m.joint_index(joint)]
+    assert marked.sum() < 0.01 * marked.size  # the tracks' own motion is not marked
+    assert not temporal_glitches(read_motion(FIXTURES / "takes" / "take_02.bvh")).any()
+
+
+def test_fold_stretches_of_takes_and_of_one_take():
+    m = read_motion(FIXTURES / "takes" / "take_02.bvh")
+    many = fold_stretches([m] * 7, SelfTraining(folds=3))
+    assert [s[0][0] for s in many] == [0, 1, 2, 0, 1, 2, 0]
+    assert all(s == [(s[0][0], 0, m.n_frames)] for s in many)
+    assert [s[0][0] for s in fold_stretches([m] * 2, SelfTraining(folds=3))] == [0, 1]
+    (one,) = fold_stretches([m], SelfTraining(time_folds=4))
+    assert [f for f, _, _ in one] == [0, 1, 2, 3]
+    assert one[0][1] == 0 and one[-1][2] == m.n_frames
+    assert all(a[2] == b[1] for a, b in itertools.pairwise(one))
+
+
+def test_fold_training_takes_leave_out_the_held_stretch_and_the_glitches():
+    m = read_motion(FIXTURES / "takes" / "take_02.bvh")
+    (one,) = fold_stretches([m], SelfTraining(time_folds=3))
+    left = np.zeros(m.valid.shape, dtype=bool)
+    left[5, 2] = True
+    (kept,) = fold_training_takes([m], [left], [one], 1)
+    _, a, b = one[1]
+    assert not kept.valid[a:b].any()
+    assert not kept.valid[5, 2]
+    assert kept.valid[:a].sum() + kept.valid[b:].sum() == m.valid[:a].sum() + m.valid[b:].sum() - 1
+    many = fold_training_takes([m, m, m], [left] * 3, fold_stretches([m] * 3, SelfTraining()), 0)
+    assert len(many) == 2  # the take of fold 0 is held out
+
+
+def test_one_take_alone_is_cleaned_by_models_of_its_other_stretches():
+    m = read_motion(FIXTURES / "takes" / "take_01.bvh")
+    st = self_train([m], settings=SelfTraining(time_folds=3, max_rounds=1), **SMALL)
+    assert len(st.folds) == 3 and st.rounds == 1
+    res = st.clean(0, m)
+    f = res.frames
+    got = {
+        ("take_01.bvh", int(a), b)
+        for a, b in f.loc[f["corrected"], ["frame", "joint"]].itertuples(index=False)
+    }
+    assert got <= _truth() and len(got) >= 0.9 * len(_truth())
+    # Frames are the take's, in order, every joint once per frame.
+    assert list(f["frame"].iloc[:: len(st.folds[0])]) == list(range(m.n_frames))
+    changed = ~(res.motion.quaternions == m.quaternions).all(axis=-1)
+    assert changed.sum() == len(got)
+
+
+def test_clean_stretches_checks_the_cover():
+    m = read_motion(FIXTURES / "takes" / "take_02.bvh")
+    models = ModelSet.train([read_motion(FIXTURES / "train" / "train_01.bvh")], **SMALL)
+    with pytest.raises(ValueError, match="do not cover"):
+        clean_stretches(m, [(models, 0, 10), (models, 11, m.n_frames)])
+    with pytest.raises(ValueError, match="do not cover"):
+        clean_stretches(m, [])
+    whole = clean(m, models)
+    split = clean_stretches(m, [(models, 0, 100), (models, 100, m.n_frames)])
+    pd.testing.assert_frame_equal(whole.frames, split.frames)  # one model: the same cleaning
+    assert np.array_equal(whole.motion.quaternions, split.motion.quaternions)
+
+
+def test_skeleton_key_ignores_joint_order():
+    m = read_motion(FIXTURES / "takes" / "take_02.bvh")
+    order = [*range(1, m.n_joints), 0]
+    moved = m.select_joints([m.joint_names[i] for i in order])
+    assert skeleton_key(moved) == skeleton_key(m)
+    assert moved.signature != m.signature
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("folds", 1), ("time_folds", 0), ("max_rounds", 0), ("min_gain", 1.5)]
+)
+def test_self_training_settings_are_checked(field: str, value: float):
+    with pytest.raises(ConfigError, match=field):
+        dataclasses.replace(SelfTraining(), **{field: value})
+
+
+def test_two_skeletons_train_one_model_each(tmp_path: Path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for f in ("takes/take_02.bvh", "train/train_01.bvh", "bvh/orders_mixed.bvh"):
+        shutil.copy(FIXTURES / f, folder / Path(f).name)
+    done = self_clean([folder], tmp_path / "out", train_options=SMALL, workers=1, progress=False)
+    assert set(done.models) == {"model/skeleton_1", "model/skeleton_2"}
+    takes = {label: info["takes"] for label, info in done.trained.items()}
+    assert sorted(takes.values()) == [1, 2]
+    for folder_ in done.models.values():
+        assert (folder_ / "manifest.json").is_file()
+    assert (done.batch.manifest["status"] == "ok").all()
+
+
+# ------------------------------------------------------------------------- pipeline
+def test_pipeline_without_training_inputs_trains_on_the_clean_inputs(session: Path, tmp_path: Path):
+    pipe = tmp_path / "self.toml"
+    pipe.write_text(
+        f"""
+[train]
+seed = 0
+jobs = 1
+folds = 2
+rounds = 1
+[train.map]
+n_nodes = 100
+max_epochs = 5
+[clean]
+inputs = ["{session}"]
+out = "out"
+workers = 1
+"""
+    )
+    p = load_pipeline(pipe)
+    assert p.clean.self_trained and p.train.inputs is None
+    assert p.train.self_training == SelfTraining(folds=2, time_folds=2, max_rounds=1)
+    lines: list[str] = []
+    result = run_pipeline(pipe, progress=False, log=lines.append)
+    assert result.exit_code == 0
+    models = ModelSet.load(tmp_path / "out" / "model")
+    assert models.manifest["self_training"]["folds"] == 2
+    f = result.clean.frames
+    assert int(f["corrected"].sum()) == len(_truth())
+    assert any("train on themselves" in line for line in lines)
+
+
+def test_pipeline_clean_without_model_or_train_is_self_trained(tmp_path: Path):
+    pipe = tmp_path / "p.toml"
+    pipe.write_text('[clean]\ninputs = ["in"]\nout = "out"\n')
+    p = load_pipeline(pipe)
+    assert p.clean.self_trained and p.clean.model == tmp_path / "out" / "model"
+
+
+@pytest.mark.parametrize(
+    ("train", "key"),
+    [
+        ('inputs = ["t"]\nmodel = "m"\nfolds = 3', "folds"),
+        ('model = "m"', "model"),
+        ('exclude = ["Head"]', "exclude"),
+    ],
+)
+def test_pipeline_self_training_keys_are_checked(tmp_path: Path, train: str, key: str):
+    pipe = tmp_path / "p.toml"
+    pipe.write_text(f'[train]\n{train}\n[clean]\ninputs = ["in"]\nout = "out"\n')
+    with pytest.raises(ConfigError, match=rf"\[train\] {key}"):
+        load_pipeline(pipe)
+
+
+def test_manifest_of_a_given_model_says_given(tmp_path: Path):
+    from mocap_clean.batch import clean_batch
+
+    models = ModelSet.train([read_motion(FIXTURES / "train" / "train_01.bvh")], **SMALL)
+    models.save(tmp_path / "m")
+    res = clean_batch(
+        [FIXTURES / "takes" / "take_02.bvh"],
+        tmp_path / "m",
+        tmp_path / "o",
+        workers=1,
+        progress=False,
+    )
+    assert list(res.manifest["training"]) == ["given"]
+    assert list(res.manifest["model"]) == [str((tmp_path / "m").absolute())]
+    assert json.loads(json.dumps(res.to_dict()))["manifest"][0]["training"] == "given"
