@@ -22,6 +22,7 @@ import dataclasses as dc
 import itertools
 import json
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,9 @@ FOLDERS = {
     "opensim_halves": Folder(("tables/opensim_subject02_running_ik.mot",), parts=2),
 }
 KINDS = tuple(glitches.KINDS)
+#: Glitches of the captures themselves, per folder: joint → (first, last) frame of the take
+#: (docs/accuracy.md, "Glitches in the captures themselves"); neither clean cells nor corrupted.
+CAPTURE_GLITCHES = {"theia_alone": {"l_larm": (110, 121), "l_uarm": (200, 214)}}
 
 
 def takes(name: str, root: Path = SHARED) -> list[Any]:
@@ -87,8 +91,9 @@ def _corrupt(motion: Any, kind: str, seed: int, roots: bool) -> Any:
         return glitches.corrupt(motion, "pop", seed=seed, columns=cols)
 
 
-def _grade(clean_takes, bad, results, left_alone) -> dict[str, Any]:
-    """Pooled scores of one folder's cleaning (lists per take; ``bad[i]`` None: left as is)."""
+def _grade(clean_takes, bad, results, left_alone, known=None) -> dict[str, Any]:
+    """Pooled scores of one folder's cleaning (lists per take; ``bad[i]`` None: left as is;
+    ``known``: the capture's own glitches, of the first take, left out of every score)."""
     hit_all, flag_hit, flag_clean, closer, changed = [], [], [], [], 0
     for i, (m, res) in enumerate(zip(clean_takes, results, strict=True)):
         cols = [m.joint_index(j) for j in dict.fromkeys(res.frames["joint"])]
@@ -98,7 +103,11 @@ def _grade(clean_takes, bad, results, left_alone) -> dict[str, Any]:
             shape
         )
         corrected = table["corrected"].to_numpy().reshape(shape)
-        present = m.valid[:, cols]
+        present = m.valid[:, cols].copy()
+        if i == 0 and known:
+            for k, name in enumerate(dict.fromkeys(res.frames["joint"])):
+                if name in known:
+                    present[known[name][0] : known[name][1] + 1, k] = False
         hit = bad[i].mask[:, cols] & present if bad[i] is not None else np.zeros_like(present)
         src = bad[i].motion if bad[i] is not None else m
         flag_hit.append(flagged[hit])
@@ -124,10 +133,13 @@ def _grade(clean_takes, bad, results, left_alone) -> dict[str, Any]:
 
 
 def run_folder(
-    name: str, seeds: int, settings: SelfTraining = SelfTraining(), root: Path = SHARED
+    name: str,
+    seeds: int | range,
+    settings: SelfTraining = SelfTraining(),
+    root: Path = SHARED,
 ) -> list[dict[str, Any]]:
-    """Grade one folder over ``seeds`` corruptions: the self-trained cleaning and the same
-    folds trained on the untouched takes. One row per seed × method."""
+    """Grade one folder over ``seeds`` corruptions (a count, or the seeds): the self-trained
+    cleaning and the same folds trained on the untouched takes. One row per seed × method."""
     spec = FOLDERS[name]
     options = {**REAL_MAP, "n_jobs": 1, "seed": 0, **dict(spec.options)}
     good = takes(name, root)
@@ -144,7 +156,7 @@ def run_folder(
     left_alone = {len(good) - 1} if len(good) >= 3 else set()
     roots = not dict(spec.options).get("exclude_root", True)
     rows = []
-    for seed in range(seeds):
+    for seed in range(seeds) if isinstance(seeds, int) else seeds:
         bad = [
             None if i in left_alone else _corrupt(m, KINDS[(i + seed) % len(KINDS)], seed, roots)
             for i, m in enumerate(good)
@@ -163,7 +175,7 @@ def run_folder(
             rows.append({
                 **base, "seed": seed, "method": method, "kinds": ",".join(kinds),
                 "rounds": st.rounds if method == "self" else 0, "fit_s": round(secs, 2),
-                **_grade(good, bad, results, left_alone),
+                **_grade(good, bad, results, left_alone, CAPTURE_GLITCHES.get(name)),
             })  # fmt: skip
     return rows
 
@@ -197,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--folders", default=",".join(FOLDERS))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--chunk", type=int, default=5, help="seeds per task (the pool's unit)")
     ap.add_argument("--data", type=Path, default=SHARED)
     ap.add_argument("--json", type=Path)
     ap.add_argument(
@@ -207,12 +220,18 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(summarise(json.loads(args.summarise.read_text()))))
         return 0
     names = args.folders.split(",")
+    # Tasks of ``chunk`` seeds, each folder's first chunk before any second one.
+    chunks = [range(a, min(a + args.chunk, args.seeds)) for a in range(0, args.seeds, args.chunk)]
+    tasks = [(n, c) for c in chunks for n in names]
     rows: list[dict[str, Any]] = []
     with process_pool(args.workers) as pool:
-        futures = [pool.submit(run_folder, n, args.seeds, SelfTraining(), args.data) for n in names]
-        for n, fut in zip(names, futures, strict=True):
+        futures = {
+            pool.submit(run_folder, n, c, SelfTraining(), args.data): (n, c) for n, c in tasks
+        }
+        for fut in as_completed(futures):
+            n, c = futures[fut]
             rows += fut.result()
-            print(f"# {n} done", flush=True)
+            print(f"# {n} seeds {c.start}-{c.stop - 1} done", flush=True)
             if args.json:  # what is done so far survives a run cut short
                 args.json.parent.mkdir(parents=True, exist_ok=True)
                 args.json.write_text(json.dumps(rows, indent=1))

@@ -11,7 +11,7 @@ pipeline does at least one of train and clean)::
                                     # inputs train on themselves (mocap_clean.selftrain), the
                                     # model saved in <[clean] out>/model
     model = "../out/model"          # the model folder written (not with self-training)
-    folds = 3                       # self-training only: folds of takes (of time for one take)
+    folds = 2                       # self-training only: folds of takes (of time for one take)
     rounds = 2                      # self-training only: most rounds of leaving glitches out
     method = "local"                # "local" (the local boundary, the default) or "paper"
     joints = []                     # joints to model (default: all but the root)
@@ -572,7 +572,7 @@ def _train_section(p: Path, data: Any) -> TrainStep:
         jobs=t.integer("jobs", 0, 0) or None,
         map_params=dict(map_table.data),
     )
-    folds, rounds = t.integer("folds", 3, 2), t.integer("rounds", 2, 1)
+    folds, rounds = t.integer("folds", 2, 2), t.integer("rounds", 2, 1)
     if not own and ("folds" in t.data or "rounds" in t.data):
         t.fail("folds" if "folds" in t.data else "rounds", "is for self-training (no inputs)")
     train.self_training = SelfTraining(folds=folds, time_folds=folds, max_rounds=rounds)

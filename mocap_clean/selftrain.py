@@ -63,9 +63,10 @@ class SelfTraining:
     """
 
     #: Folds of takes (a take is cleaned by the model of the other folds); fewer takes: one each.
-    folds: int = 3
+    #: Two keep the whole run within 3x of training once (benchmarks/bench_selftrain.py).
+    folds: int = 2
     #: Stretches of its own time a skeleton's only take is split into.
-    time_folds: int = 3
+    time_folds: int = 2
     #: Most rounds of training the fold models (each leaves out what the previous one corrected).
     max_rounds: int = 2
     #: Another round only when the last one left out more new cells than this share of them.

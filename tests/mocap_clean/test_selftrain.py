@@ -93,11 +93,11 @@ def test_the_model_is_saved_for_reuse_and_the_manifest_says_how(cleaned):
     models = ModelSet.load(out / "model")
     record = models.manifest["self_training"]
     assert record["rounds"] == done.trained["model"]["rounds"] >= 1
-    assert record["folds"] == 3 and len(record["takes"]) == 6
-    for k in (1, 2, 3):
+    assert record["folds"] == 2 and len(record["takes"]) == 6
+    for k in (1, 2):
         assert ModelSet.load(out / "model" / "folds" / f"fold_{k}").manifest["self_training"] == {
             "fold": k,
-            "of": 3,
+            "of": 2,
         }
     manifest = pd.read_parquet(out / "manifest.parquet")
     assert manifest["training"].str.startswith("self-trained (model, fold").all()
@@ -157,7 +157,9 @@ def test_fold_training_takes_leave_out_the_held_stretch_and_the_glitches():
     assert not kept.valid[a:b].any()
     assert not kept.valid[5, 2]
     assert kept.valid[:a].sum() + kept.valid[b:].sum() == m.valid[:a].sum() + m.valid[b:].sum() - 1
-    many = fold_training_takes([m, m, m], [left] * 3, fold_stretches([m] * 3, SelfTraining()), 0)
+    many = fold_training_takes(
+        [m, m, m], [left] * 3, fold_stretches([m] * 3, SelfTraining(folds=3)), 0
+    )
     assert len(many) == 2  # the take of fold 0 is held out
 
 
@@ -290,3 +292,40 @@ def test_manifest_of_a_given_model_says_given(tmp_path: Path):
     assert list(res.manifest["training"]) == ["given"]
     assert list(res.manifest["model"]) == [str((tmp_path / "m").absolute())]
     assert json.loads(json.dumps(res.to_dict()))["manifest"][0]["training"] == "given"
+
+
+# ------------------------------------------------------------------------------ CLI
+def _cli(*args: object):
+    from typer.testing import CliRunner
+
+    from mocap_clean import cli
+
+    return CliRunner().invoke(cli.app, [str(a) for a in args])
+
+
+def test_cli_dry_run_without_model_says_it_would_self_train(session: Path, tmp_path: Path):
+    result = _cli("clean", session, "--out", tmp_path / "out", "--dry-run")
+    assert result.exit_code == 0, result.output
+    assert "no --model: training on the inputs themselves" in result.output
+    assert "would self-train and clean 6 files" in result.output
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_cli_clean_without_model_is_the_one_command(session: Path, tmp_path: Path):
+    out = tmp_path / "out"
+    result = _cli("clean", session, "--out", out, "--workers", "1")
+    assert result.exit_code == 0, result.output
+    assert "no --model: training on the inputs themselves" in result.output
+    assert f"reuse with --model {out / 'model'}" in result.output
+    frames = pd.read_parquet(out / "frames.parquet")
+    got = {
+        (Path(a).name, int(b), c)
+        for a, b, c in frames.loc[frames["corrected"], ["file", "frame", "joint"]].itertuples(
+            index=False
+        )
+    }
+    assert got == _truth()
+    again = _cli("clean", session, "--model", out / "model", "--out", tmp_path / "reuse")
+    assert again.exit_code == 0, again.output
+    assert "23 glitch cells corrected in 1 file" in again.output
