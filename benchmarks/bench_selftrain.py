@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             times["self"].append(time.perf_counter() - t0)
             info = done.trained["model"]
             print(f"run {run + 1}: given {times['given'][-1]:.1f} s, self {times['self'][-1]:.1f} s "
-                  f"({info['folds']} folds, {info['rounds']} rounds)", flush=True)  # fmt: skip
+                  f"({info['folds']} folds, rounds: {info['rounds']})", flush=True)  # fmt: skip
     given, own = statistics.median(times["given"]), statistics.median(times["self"])
     print(f"{args.takes} takes x {args.frames} frames, 31 joints, median of {args.runs} run(s):")
     print(f"  train once + clean with the model  {given:8.1f} s")

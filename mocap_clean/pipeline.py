@@ -523,6 +523,12 @@ def load_pipeline(path: str | os.PathLike[str]) -> Pipeline:
     read_options = _read_section(p, data["read"]) if "read" in data else {}
     train = _train_section(p, data["train"]) if "train" in data else None
     clean = _clean_section(p, data["clean"], train) if "clean" in data else None
+    if train is not None and train.inputs is None and clean is None:
+        raise ConfigError(
+            "[train] inputs: is required without a [clean] section (whose inputs would train "
+            "on themselves)",
+            file=p,
+        )
     report = None
     if "report" in data:
         report = _report_section(p, data["report"], clean)
@@ -693,10 +699,7 @@ def run_pipeline(
         result.clean = _run_self_trained(pipe, force, dry_run, overwrite, progress, say, result)
         if result.clean is None:
             return result
-    elif pipe.train is not None and pipe.train.inputs is None:
-        raise ConfigError("[train] without inputs needs a [clean] section to train on",
-                          file=pipe.path)  # fmt: skip
-    elif pipe.train is not None:
+    elif pipe.train is not None and pipe.train.inputs is not None:
         t = pipe.train
         result.train = train_model(
             t.inputs,

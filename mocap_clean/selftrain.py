@@ -397,7 +397,8 @@ def self_clean(
         folder = model_root if len(groups) == 1 else model_root / f"skeleton_{g}"
         label = str(folder.relative_to(out))
         result_models[label] = folder
-        say(f"{label}: self-training on {len(members)} take(s) of one skeleton")
+        takes = f"{len(members)} take{'s' if len(members) != 1 else ''}"
+        say(f"{folder}: self-training on {takes} of one skeleton")
         if dry_run:
             continue
         st = self_train([m for _, m in members], settings=settings, log=say, **opts)

@@ -94,9 +94,9 @@ BAD = {
         '[train]\ninputs = ["a"]\nmodel = "m"\nmethod = "boundary"\n',
         r"\[train\] method: expected one of local, paper, got 'boundary'",
     ),
-    "missing inputs": ('[train]\nmodel = "m"\n', r"\[train\] inputs: is required"),
+    "missing inputs": ("[train]\nseed = 1\n", r"\[train\] inputs: is required without a \[clean\]"),
+    "model without inputs": ('[train]\nmodel = "m"\n', r"\[train\] model: is not used without"),
     "empty inputs": ('[train]\ninputs = []\nmodel = "m"\n', r"\[train\] inputs: lists no file"),
-    "missing model": ('[clean]\ninputs = ["a"]\nout = "o"\n', r"\[clean\] model: is required"),
     "two models": (
         '[train]\ninputs = ["a"]\nmodel = "m"\n[clean]\ninputs = ["a"]\nout = "o"\nmodel = "n"\n',
         r"\[clean\] model: is set by \[train\]",

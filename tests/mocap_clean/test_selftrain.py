@@ -103,7 +103,7 @@ def test_the_model_is_saved_for_reuse_and_the_manifest_says_how(cleaned):
     assert manifest["training"].str.startswith("self-trained (model, fold").all()
     assert manifest["training"].str.contains("round").all()
     assert manifest["model"].str.contains("folds").all()
-    assert any("self-training on 6 take" in line for line in lines)
+    assert any(line.endswith("self-training on 6 takes of one skeleton") for line in lines)
     assert any(line.startswith("round 1:") for line in lines)
 
 
@@ -119,6 +119,7 @@ def test_reuse_of_the_saved_model_finds_the_same_glitches(cleaned, session: Path
     assert got == _truth()
 
 
+@pytest.mark.slow
 def test_a_second_run_skips_every_file(cleaned, session: Path):
     out, _, _ = cleaned
     again = self_clean([session], out, train_options=SMALL, workers=1, progress=False)
@@ -209,6 +210,7 @@ def test_self_training_settings_are_checked(field: str, value: float):
         dataclasses.replace(SelfTraining(), **{field: value})
 
 
+@pytest.mark.slow
 def test_two_skeletons_train_one_model_each(tmp_path: Path):
     folder = tmp_path / "in"
     folder.mkdir()
@@ -224,6 +226,7 @@ def test_two_skeletons_train_one_model_each(tmp_path: Path):
 
 
 # ------------------------------------------------------------------------- pipeline
+@pytest.mark.slow
 def test_pipeline_without_training_inputs_trains_on_the_clean_inputs(session: Path, tmp_path: Path):
     pipe = tmp_path / "self.toml"
     pipe.write_text(
