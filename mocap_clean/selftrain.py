@@ -266,8 +266,7 @@ def self_train(
     say = log or (lambda line: None)
     stretches = fold_stretches(motions, settings)
     n_folds = 1 + max(f for st in stretches for f, _, _ in st)
-    first = [temporal_glitches(m, rule) & m.valid for m in motions]
-    excluded = [f.copy() for f in first]
+    excluded = [temporal_glitches(m, rule) & m.valid for m in motions]
     cells = sum(int(m.valid.sum()) for m in motions)
     left_out = [sum(int(e.sum()) for e in excluded)]
     folds: list[ModelSet] = []
@@ -286,7 +285,10 @@ def self_train(
             corrected.append(_corrected_cells(res, m))
         new = [(c & ~e) for c, e in zip(corrected, excluded, strict=True)]
         gain = sum(int(n.sum()) for n in new)
-        say(f"round {rounds}: {left_out[-1]} cells left out, {gain} more found glitched")
+        say(
+            f"round {rounds}: {n_folds} fold models trained without {left_out[-1]} cells marked "
+            f"as glitches; they corrected {gain} more"
+        )
         if rounds >= settings.max_rounds or gain <= settings.min_gain * cells:
             break
         excluded = [e | n for e, n in zip(excluded, new, strict=True)]
