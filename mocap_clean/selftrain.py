@@ -103,6 +103,8 @@ class SelfTrained:
     left_out : list of int
         Cells left out before each round (the first: the temporal evidence alone).
     seconds : float
+    names : list of str
+        The takes' names (``Motion.name``).
     """
 
     models: ModelSet | None
@@ -112,6 +114,7 @@ class SelfTrained:
     rounds: int
     left_out: list[int]
     seconds: float = 0.0
+    names: list[str] = field(default_factory=list)
 
     def clean(self, index: int, motion: Motion, **options: Any) -> CleanResult:
         """Clean ``motion``, take ``index`` of the training (or an edited copy of it, same
@@ -129,7 +132,10 @@ class SelfTrained:
             "rounds": self.rounds,
             "left_out_cells": list(self.left_out),
             "takes": [
-                {"stretches": [[int(f), int(a), int(b)] for f, a, b in s]} for s in self.stretches
+                {"take": name, "stretches": [[int(f) + 1, int(a), int(b)] for f, a, b in s]}
+                for name, s in zip(
+                    self.names or [""] * len(self.stretches), self.stretches, strict=True
+                )
             ],
         }
 
@@ -307,6 +313,7 @@ def self_train(
         rounds=rounds,
         left_out=left_out,
         seconds=time.perf_counter() - t0,
+        names=[m.name for m in motions],
     )
 
 
