@@ -416,9 +416,9 @@ def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: b
         say(
             f"{label}: self-trained on {info['takes']} takes, {info['folds']} folds, "
             f"{info['rounds']} round{'s' if info['rounds'] != 1 else ''}, "
-            f"{info['left_out_cells']} cells left out as glitches ({info['seconds']:.1f} s); "
-            f"reuse with --model {out / label}"
+            f"{info['left_out_cells']} cells left out as glitches ({info['seconds']:.1f} s)"
         )
+        say(f"reuse with --model {out / label}")
     return done.batch
 
 
