@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"args": vars(args) | {"json": str(args.json)},
-                                         "seconds": times, "ratio": own / given, **info}, indent=1))  # fmt: skip
+                                         "seconds": times, "ratio": own / given, "self_training": info}, indent=1))  # fmt: skip
     return 0
 
 
