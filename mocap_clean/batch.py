@@ -37,7 +37,7 @@ from typing import Any
 import pandas as pd
 
 from . import __version__
-from .cleanup import NOVEL_MODES, clean
+from .cleanup import NOVEL_MODES, clean, clean_stretches
 from .engines import Engine, make_engine, run_tasks
 from .errors import ConfigError, MocapError, one_line
 from .io import normalise_read_options, read_motion, write_motion
@@ -88,8 +88,9 @@ class BatchResult:
     out_dir : Path
     manifest : DataFrame
         One row per input file: ``file, sha256, status, error, output, seconds, config_hash,
-        tool_version`` (``output`` is relative to ``out_dir``; for a failed file it names an
-        earlier run's output still on disk, else it is empty). ``status`` is ``"ok"`` (cleaned),
+        tool_version, model, training`` (``output`` is relative to ``out_dir``; for a failed file
+        it names an earlier run's output still on disk, else it is empty; ``model``: the model
+        folder(s) that cleaned it; ``training``: ``"given"``, or how it was self-trained). ``status`` is ``"ok"`` (cleaned),
         ``"skipped"`` (up to date), ``"failed"``, or ``"planned"`` in a dry run.
     frames : DataFrame
         The per-(file, frame, joint) table of every cleaned or skipped file.
@@ -300,12 +301,19 @@ class _Task:
     overwrite: bool
     frames: FrameRange | None = None
     aliases: tuple[tuple[str, str], ...] = ()
+    #: (model folder, its hash, first frame, end frame) per stretch, for a file cleaned by
+    #: several models (self-training); empty: the batch's model cleans the whole file.
+    pieces: tuple[tuple[str, str, int, int], ...] = ()
+    #: How the model that cleans the file was trained, for the manifest.
+    training: str = "given"
 
 
 _WORKER_LOCK = threading.Lock()
 _WORKER_MODELS: dict[tuple[str, str], Any] = {}
 #: where this worker process sends its per-joint progress (a process-pool queue), if anywhere
 _WORKER_PROGRESS: Any = None
+#: Model sets a worker keeps loaded (a self-trained batch cleans with one per fold).
+_WORKER_KEEP = 8
 
 
 def _worker_models(model_dir: str, model_hash: str) -> Any:
@@ -320,7 +328,8 @@ def _worker_models(model_dir: str, model_hash: str) -> Any:
                     "the model changed while the batch was running; run the batch again",
                     file=model_dir,
                 )
-            _WORKER_MODELS.clear()
+            while len(_WORKER_MODELS) >= _WORKER_KEEP:
+                del _WORKER_MODELS[next(iter(_WORKER_MODELS))]
             _WORKER_MODELS[key] = models
         return models
 
@@ -347,6 +356,8 @@ def _manifest_row(task: _Task, status: str, error: str | None, seconds: float) -
         "seconds": float(seconds),
         "config_hash": task.config_hash,
         "tool_version": __version__,
+        "model": ", ".join(sorted({p[0] for p in task.pieces})) or task.model_dir,
+        "training": task.training,
     }
 
 
@@ -383,23 +394,25 @@ def clean_file_task(task: _Task) -> dict[str, Any]:
     limit_threads()
     t0 = time.perf_counter()
     try:
-        models = _worker_models(task.model_dir, task.model_hash)
         progress = _joint_progress(task.label)
         if progress is not None:
             progress(0, 0, "reading")
         motion = read_motion(task.input, **dict(task.read_options))
         joints = list(task.joints) if task.joints is not None else None
-        result = clean(
-            motion,
-            models,
-            halvings=task.halvings,
-            joints=joints,
-            file=task.label,
-            novel=task.novel,
-            frames=task.frames,
-            aliases=dict(task.aliases) or None,
-            progress=progress,
-        )
+        options = {
+            "halvings": task.halvings,
+            "joints": joints,
+            "file": task.label,
+            "novel": task.novel,
+            "frames": task.frames,
+            "aliases": dict(task.aliases) or None,
+            "progress": progress,
+        }
+        if task.pieces:
+            stretches = [(_worker_models(d, h), a, b) for d, h, a, b in task.pieces]
+            result = clean_stretches(motion, stretches, **options)
+        else:
+            result = clean(motion, _worker_models(task.model_dir, task.model_hash), **options)
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
         output.parent.mkdir(parents=True, exist_ok=True)
@@ -519,6 +532,8 @@ def clean_batch(
     max_tasks_per_child: int = 100,
     frames: FrameRange | None = None,
     aliases: Mapping[str, str] | None = None,
+    pieces: Mapping[str, Sequence[tuple[str, str, int, int]]] | None = None,
+    training: Mapping[str, str] | None = None,
 ) -> BatchResult:
     """Clean every motion file of ``inputs`` with the model set in ``model_dir``.
 
@@ -565,6 +580,13 @@ def clean_batch(
     aliases : mapping of str to str, optional
         Take joint name → model joint name (:meth:`mocap_clean.ModelSet.check`). Part of the
         configuration hash.
+    pieces : mapping, optional
+        Absolute input path → ``(model folder, model hash, start, stop)`` stretches: that file is
+        cleaned by these models, each on its frames ``start:stop``
+        (:func:`mocap_clean.cleanup.clean_stretches`), instead of ``model_dir``'s
+        (:func:`mocap_clean.selftrain.self_clean`). Their hashes enter the file's configuration hash.
+    training : mapping, optional
+        Absolute input path → how its models were trained (the manifest's ``training``).
 
     Returns
     -------
@@ -623,8 +645,12 @@ def clean_batch(
         aliases=tuple(sorted(aliases.items())),
     )
     previous = _read_previous(out_dir)
-    replaced = _other_configuration(previous, chash, out_dir, overwrite)
-    plan = _plan(files, outputs, template, options, previous, force, overwrite)
+    ours = {chash} | {_pieces_hash(chash, p) for p in (pieces or {}).values()}
+    replaced = _other_configuration(previous, ours, out_dir, overwrite)
+    plan = _plan(
+        files, outputs, template, options, previous, force, overwrite,
+        pieces or {}, training or {},
+    )  # fmt: skip
     if dry_run:
         plan.rows.update({t.index: _manifest_row(t, STATUS_PLANNED, None, 0.0) for t in plan.tasks})
 
@@ -661,11 +687,19 @@ def clean_batch(
     )
 
 
+def _pieces_hash(chash: str, pieces: Sequence[Sequence[Any]]) -> str:
+    """The configuration hash of a file cleaned by its own models per stretch: the batch's, with
+    the models' hashes and their stretches."""
+    text = json.dumps([chash, [[h, a, b] for _, h, a, b in pieces]])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def _other_configuration(
-    previous: pd.DataFrame | None, chash: str, out_dir: Path, overwrite: bool
+    previous: pd.DataFrame | None, ours: set[str], out_dir: Path, overwrite: bool
 ) -> list[str]:
     """The earlier outputs in ``out_dir`` made with another model or settings (by the manifest's
-    configuration hash), which this run would replace with its files and reports.
+    configuration hash, none of ``ours``: the hashes this run gives its files), which this run
+    would replace with its files and reports.
 
     A run with the same configuration replaces nothing of another kind (what it redoes comes out
     as the earlier run would make it now), so it needs no ``overwrite``.
@@ -677,7 +711,7 @@ def _other_configuration(
     """
     if previous is None or not len(previous):
         return []
-    other = previous[previous["config_hash"].astype(str) != chash]
+    other = previous[~previous["config_hash"].astype(str).isin(ours)]
     if not len(other):
         return []
     on_disk = [
@@ -755,6 +789,8 @@ def _plan(
     previous: pd.DataFrame | None,
     force: bool,
     overwrite: bool,
+    pieces: Mapping[str, Sequence[tuple[str, str, int, int]]],
+    training: Mapping[str, str],
 ) -> _Plan:
     """Hash every input and decide which need cleaning (up-to-date outputs are skipped).
 
@@ -786,6 +822,14 @@ def _plan(
             sha256=sha,
             read_options=tuple(sorted(options.get(f.path.suffix.lower(), {}).items())),
         )
+        own = tuple(tuple(p) for p in pieces.get(str(f.path.absolute()), ()))
+        if own:
+            task = dataclasses.replace(
+                task,
+                pieces=own,  # type: ignore[arg-type]
+                config_hash=_pieces_hash(template.config_hash, own),
+                training=training.get(str(f.path.absolute()), "self-trained"),
+            )
         exists = out.exists()
         if prev is not None and exists:
             plan.owned.add(i)
@@ -793,7 +837,7 @@ def _plan(
             prev is not None
             and prev["status"] in (STATUS_CLEANED, STATUS_SKIPPED)
             and prev["sha256"] == sha
-            and prev["config_hash"] == template.config_hash
+            and prev["config_hash"] == task.config_hash
             and exists
         )
         if up_to_date and not force:

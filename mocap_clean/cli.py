@@ -469,8 +469,15 @@ def train(
 @command(epilog=glossary.help_epilog(_CLEAN_WORDS))
 def clean(
     inputs: Annotated[list[Path], typer.Argument(help="Files and/or folders to clean.")],
-    model: Annotated[Path, typer.Option("--model", help="A model folder from `train`.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder: cleaned files + reports.")],
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            "--model",
+            help="A model folder from `train`. Without it the inputs train on themselves "
+            "(each take cleaned by models that did not see it; the model saved in OUT/model).",
+        ),
+    ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 2,
     engine: Annotated[
         Engine, typer.Option(help="process (a local pool) or dask (a Dask cluster).")
@@ -506,17 +513,15 @@ def clean(
         ),
     ] = None,
 ) -> None:
-    """Clean files with a trained model; write the cleaned files and parquet reports to --out.
+    """Clean files with a trained model, or with none (self-trained); write the cleaned files and
+    parquet reports to --out.
 
     With --frames/--time only that range of each file is tested and corrected; the cleaned files
     keep every frame. A second clean into the same --out with another model or settings needs
     --overwrite; the same model and settings again only redo the files whose input changed."""
     from .batch import clean_batch
 
-    result = clean_batch(
-        inputs,
-        model,
-        out,
+    options = dict(
         workers=workers,
         engine=engine.value,
         scheduler=scheduler,
@@ -530,6 +535,10 @@ def clean(
         frames=_frame_range(frames, time),
         aliases=_aliases(alias, aliases),
     )
+    if model is None:
+        result = _self_clean(inputs, out, options, json_out)
+    else:
+        result = clean_batch(inputs, model, out, **options)
     _print_failures(result)
     for line in result.poor_coverage_messages:
         typer.echo(f"warning: {line}", err=True)
@@ -549,6 +558,30 @@ def _print_failures(result: Any) -> None:
         line = re.match(r"line (\d+): ", error or "")
         where = f"{file}:{line.group(1)}: {error[line.end() :]}" if line else f"{file}: {error}"
         typer.echo(f"{word}: {where}", err=True)
+
+
+def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: bool) -> Any:
+    """``clean`` without ``--model``: train on the inputs, clean them (:mod:`.selftrain`)."""
+    from .selftrain import self_clean
+
+    console = _stdout_console()
+    say = (lambda line: None) if quiet else (lambda line: console.print(line, markup=False))
+    say(f"no --model: training on the inputs themselves (models in {out / 'model'})")
+    dry_run = options.pop("dry_run")
+    done = self_clean(inputs, out, dry_run=dry_run, log=say, **options)
+    if done.batch is None:
+        if quiet:
+            _print_json({"dry_run": True, "self_trained": True, "planned": done.planned_files})
+        say(f"dry run: would self-train and clean {len(done.planned_files)} files into {out}")
+        raise typer.Exit(0)
+    for label, info in done.trained.items():
+        say(
+            f"{label}: self-trained on {info['takes']} takes, {info['folds']} folds, "
+            f"{info['rounds']} round{'s' if info['rounds'] != 1 else ''}, "
+            f"{info['left_out_cells']} cells left out as glitches ({info['seconds']:.1f} s)"
+        )
+        say(f"reuse with --model {out / label}")
+    return done.batch
 
 
 def _print_batch(result: Any, console: Any) -> None:

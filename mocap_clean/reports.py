@@ -98,6 +98,8 @@ _COLUMNS: dict[str, list[tuple[str, pa.DataType]]] = {
         ("seconds", pa.float64()),
         ("config_hash", pa.string()),
         ("tool_version", pa.string()),
+        ("model", pa.string()),
+        ("training", pa.string()),
     ],
 }
 
