@@ -220,9 +220,9 @@ def clean(
         jm = models[name]
         q = motion.quaternions[:, j]
         ok = motion.valid[:, j] & np.isfinite(q).all(axis=1)
-        swapped = np.zeros(n_f, dtype=bool)
+        swapped = edge_swap = np.zeros(n_f, dtype=bool)
         if k in swaps:  # the mirror joint's rotations, where the labels were exchanged
-            swapped, mirror = swaps[k]
+            swapped, mirror, edge_swap = swaps[k]
             q = q.copy()
             q[swapped] = motion.quaternions[swapped, mirror]
         threshold[k] = math.degrees(float(jm.map.threshold_))
@@ -243,7 +243,7 @@ def clean(
         corrected[k, at] = fix
         unresolved[k, at] = ~cells.good & ~cells.resolved & ~sw  # a correction attempted, fails
         novel_cells[k, at] = cells.novel & ~sw
-        one_sided[k, at] = cells.one_sided
+        one_sided[k, at] = cells.one_sided | edge_swap[rows]
         if sw.any():  # measured from the rotation the file holds, not the swapped-in one
             orig = jm.align(motion.quaternions[rows[sw], j])
             cells.correction_deg = cells.correction_deg.copy()
@@ -316,11 +316,17 @@ def _labelling_swaps(
     columns: Sequence[int],
     temporal: bool | None,
     rule: TemporalRule,
-) -> dict[int, tuple[np.ndarray, int]]:
+) -> dict[int, tuple[np.ndarray, int, np.ndarray]]:
     """Left/right labelling swaps between the modelled mirror joints (by name) that both get the
     temporal rule: for each joint position ``k`` in ``names``, the frames (bool, shape
-    (n_frames,)) where its rotation is its mirror's, and the mirror's column."""
-    out: dict[int, tuple[np.ndarray, int]] = {}
+    (n_frames,)) where its rotation is its mirror's, the mirror's column, and the frames of those
+    swaps that reach the take's edge (one-sided evidence).
+
+    A swapped stretch between two toggles is a swap on temporal evidence. One that runs to the
+    take's edge has a toggle on one side only: it may be a swap from the start (or to the end),
+    or the other toggle was missed and the stretch is clean motion. It is swapped back only
+    where the region test then fails fewer of its frames (over both joints) than as it is."""
+    out: dict[int, tuple[np.ndarray, int, np.ndarray]] = {}
     for ka, kb in mirror_pairs(names):
         if not all(_uses_temporal(models[names[k]].map, temporal) for k in (ka, kb)):
             continue
@@ -330,11 +336,38 @@ def _labelling_swaps(
         both &= np.isfinite(qa).all(axis=1) & np.isfinite(qb).all(axis=1)
         rows = np.flatnonzero(both)
         sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule)
+        if not sw.any():
+            continue
+        edge = np.zeros(rows.size, dtype=bool)
+        for end in (0, -1):
+            if not sw[end]:
+                continue
+            run = _edge_run(sw, end)
+            ma, mb = models[names[ka]], models[names[kb]]
+            a, b = qa[rows[run]], qb[rows[run]]
+            fail_as_is = np.count_nonzero(~ma.map.is_valid(ma.align(a)))
+            fail_as_is += np.count_nonzero(~mb.map.is_valid(mb.align(b)))
+            fail_back = np.count_nonzero(~ma.map.is_valid(ma.align(b)))
+            fail_back += np.count_nonzero(~mb.map.is_valid(mb.align(a)))
+            if fail_back < fail_as_is:
+                edge[run] = True
+            else:
+                sw[run] = False
         if sw.any():
             mask = np.zeros(motion.n_frames, dtype=bool)
             mask[rows[sw]] = True
-            out[ka], out[kb] = (mask, jb), (mask, ja)
+            at_edge = np.zeros(motion.n_frames, dtype=bool)
+            at_edge[rows[edge]] = True
+            out[ka], out[kb] = (mask, jb, at_edge), (mask, ja, at_edge)
     return out
+
+
+def _edge_run(flags: np.ndarray, end: int) -> slice:
+    """The run of True values of ``flags`` that starts at its first (``end=0``) or ends at its
+    last (``end=-1``) value, which must be True."""
+    off = np.flatnonzero(~flags if end == 0 else ~flags[::-1])
+    length = int(off[0]) if off.size else flags.size
+    return slice(0, length) if end == 0 else slice(flags.size - length, flags.size)
 
 
 def _node_coverage(rm: object, node: np.ndarray | None, x: np.ndarray) -> float:
@@ -439,9 +472,7 @@ def _apply_temporal(
         # left through discontinuities (a seam between takes), and it stays novel.
         passing = np.bincount(group[idx], weights=rm.is_valid(y), minlength=back.size)
         size = np.bincount(group[idx], minlength=back.size)
-        explained = (
-            back | undone | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
-        )
+        explained = back | undone | (passing >= rule.excursion_failing_share * np.maximum(size, 1))
         pick = pick[explained[pick]]
         keep = explained[group[idx]]
         idx, y = idx[keep], y[keep]

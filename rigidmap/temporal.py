@@ -152,7 +152,8 @@ _WORDS_AFTER = {
     "across the run, then the map's correction for what still fails the test",
     "swap": "mirror joints (by name) that jump at the same step, each landing where the other was "
     "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
-    "frames is swapped back and corrected",
+    "frames is swapped back and corrected; one that runs to the take's edge (one toggle: one-sided) only "
+    "where the region test fails fewer of its frames swapped back than as they are",
 }
 
 

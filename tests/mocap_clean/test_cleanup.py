@@ -457,6 +457,39 @@ def test_a_labelling_swap_is_swapped_back():
     assert not clean(m, ms).frames.corrected.any()
 
 
+def _swap(m: Motion, frames: slice) -> Motion:
+    q = m.quaternions.copy()
+    q[frames, 1], q[frames, 2] = m.quaternions[frames, 2], m.quaternions[frames, 1]
+    return Motion(m.joint_names, m.parents, q, m.frame_time)
+
+
+def test_a_swap_from_the_take_start_is_swapped_back_on_one_sided_evidence():
+    # The labels are wrong from the first frame to frame 59: one toggle only. The region test
+    # fails the exchanged arms (their regions are apart), so they are swapped back, one-sided.
+    ms = ModelSet.train([_arms(800, 0)], n_jobs=1, method="local", **SMALL)
+    m = _arms(400, 1)
+    table = clean(_swap(m, slice(0, 60)), ms).frames
+    start = table[table.frame < 60]
+    assert start.corrected.all() and start.one_sided.all()
+    assert not table[table.frame >= 60].corrected.any()
+
+
+def test_a_stretch_to_the_take_edge_left_by_a_missed_toggle_is_not_swapped():
+    # A swap of frames 150-199 whose end toggle is hidden (the labels cross back over a gap of
+    # the tracks, where no toggle is seen): one toggle, so the state held by fewer frames, the
+    # clean frames 0-149, would be "swapped"; the region test passes them as they are and fails
+    # them exchanged, so the clean stretches are left alone.
+    ms = ModelSet.train([_arms(800, 0)], n_jobs=1, method="local", **SMALL)
+    m = _arms(400, 1)
+    bad = _swap(m, slice(150, 200))
+    valid = bad.valid.copy()
+    valid[199:201, 1:] = False  # the end toggle falls in a gap of both arms
+    bad = Motion(bad.joint_names, bad.parents, bad.quaternions, bad.frame_time, valid=valid)
+    table = clean(bad, ms).frames
+    clean_part = table[~table.frame.between(150, 200) & (table.joint != "Root")]
+    assert not clean_part.corrected.any() and not clean_part.one_sided.any()
+
+
 def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
     # The foot leaves its trained range by a slow 80° drift, entered and left through jumps
     # about different axes: removing the jumps does not bring it back, so it is motion the

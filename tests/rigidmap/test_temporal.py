@@ -246,7 +246,6 @@ def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
     assert [f[:4] for f in _found(y, 1 / 30)] == [(81, 110, True, True)]
 
 
-
 def test_two_glitches_close_together_keep_their_jumps():
     # Two runs under opposite offsets with four fast-moving clean frames between them, no jump
     # strong (a floor above every step): the clean stretch between the glitches is bounded by
