@@ -61,9 +61,10 @@ class TemporalRule:
     all, on a joint that does, jumps back too: a pose held while the cameras lost the limb.
 
     **Correction.** An excursion is corrected when it jumps back, whatever the region test says,
-    or when at least ``excursion_failing_share`` of its frames fail the region test and, with its
-    jumps removed (below), at least that share pass it (what removing the jumps does not explain
-    is motion the model has not seen). Its frames
+    or when at least ``excursion_failing_share`` of its frames fail the region test and either
+    its jump back undoes its jump out (the offsets agree as for jumping back, one of the two
+    jumps strong) or, with its jumps removed (below), at least that share pass it (what removing
+    the jumps does not explain is motion the model has not seen). Its frames
     get the local-frame offset that maps its ends onto the neighbours across its jumps
     (slerp-blended across the run; constant with one jump), so the run joins both neighbours;
     then the map corrects what still fails. A cell that fails the region test outside the
@@ -144,8 +145,8 @@ _WORDS_BEFORE = {
 }
 _WORDS_AFTER = {
     "corrected": "an excursion that jumps back (whatever the region test says), or one with >= "
-    "excursion_failing_share of its frames failing the region test and >= that share passing "
-    "it once its jumps are removed",
+    "excursion_failing_share of its frames failing the region test whose jump back undoes its "
+    "jump out (one of them strong) or with >= that share passing once its jumps are removed",
     "novel": "fails the region test outside any corrected excursion (smooth): reported, and "
     "corrected only when the user asks (clean(novel='correct'))",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
@@ -283,8 +284,8 @@ class Excursions(NamedTuple):
     #: undoes the jump out — a glitch on temporal evidence alone.
     back: np.ndarray
     #: (n_excursions,) whether the jump back undoes the jump out (the run is the motion under one
-    #: offset), strong or not: with the region test failing, a glitch even where the motion
-    #: beneath it is itself outside the learned region.
+    #: offset) and one of the two is strong: with the region test failing, a glitch even where
+    #: the motion beneath it is itself outside the learned region.
     undone: np.ndarray
 
 
@@ -333,8 +334,10 @@ def _two_sided(
         o_l = Q.multiply(Q.inverse(xc[starts]), xc[before])
         o_r = Q.multiply(Q.inverse(xc[ends[k]]), xc[after])
         apart = np.degrees(Q.angle(o_l, o_r))
-        undone = (apart <= tau[s_in] + tau[s_out]) & (
-            apart <= rule.back_share * np.minimum(step[s_in], step[s_out])
+        undone = (
+            (apart <= tau[s_in] + tau[s_out])
+            & (apart <= rule.back_share * np.minimum(step[s_in], step[s_out]))
+            & (strong[s_in] | strong[s_out])
         )
         back = undone & (total <= minority) & strong[s_in] & strong[s_out]
         cand_i.append(seg[ok])

@@ -247,14 +247,15 @@ def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
 
 
 def test_two_glitches_close_together_keep_their_jumps():
-    # Two runs under opposite offsets with four fast-moving clean frames between them, no jump
-    # strong (a floor above every step): the clean stretch between the glitches is bounded by
-    # jumps too, shorter, and its outer frames join through its fast path, but its two offsets
-    # do not undo each other; the glitches' do, and they are taken first.
+    # Two runs under opposite offsets with four fast-moving clean frames between them; each run
+    # has one strong jump (from the slow side) and one that is only a jump (into the fast
+    # frames), so neither jumps back. The clean stretch between them is bounded by jumps too,
+    # shorter, and its outer frames join through its fast path, but its two offsets do not undo
+    # each other; the glitches' do, and they are taken first.
     speed = np.full(150, 1.0)
     speed[56:70] = 10.0
     x = _offset(_offset(_by_speed(speed), slice(50, 60), 55.0), slice(64, 73), -45.0)
-    found = excursions(x, np.arange(150), 1 / 30, rule=TemporalRule(strong_min_deg=179.0))
+    found = excursions(x, np.arange(150), 1 / 30)
     runs = {
         (int(at[0]), int(at[-1])): bool(found.undone[e])
         for e in range(found.left.size)
