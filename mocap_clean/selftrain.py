@@ -168,7 +168,7 @@ def temporal_glitches(motion: Motion, rule: TemporalRule = TemporalRule()) -> np
         rows = np.flatnonzero(present[:, j])
         if rows.size < 2:
             continue
-        group, _, _, _ = excursions(motion.quaternions[rows, j], rows, ft, rule=rule)
+        group = excursions(motion.quaternions[rows, j], rows, ft, rule=rule).group
         out[rows[group >= 0], j] = True
     for a, b in mirror_pairs(motion.joint_names):
         rows = np.flatnonzero(present[:, a] & present[:, b])

@@ -60,7 +60,9 @@ def test_python_example_runs():
 @pytest.mark.slow
 def test_usage_commands_run_on_the_fixtures(tmp_path, monkeypatch):
     commands = _usage_commands()
-    assert [c[0] for c in commands] == ["inspect", "train", "clean", "report", "run", "experiment"]
+    assert [c[0] for c in commands] == [
+        "inspect", "train", "clean", "clean", "report", "run", "experiment"
+    ]  # fmt: skip
     for kind in ("train", "takes"):
         shutil.copytree(ROOT / "fixtures" / kind, tmp_path / "fixtures" / kind)
     monkeypatch.chdir(tmp_path)
@@ -76,6 +78,7 @@ def test_usage_commands_run_on_the_fixtures(tmp_path, monkeypatch):
         assert (tmp_path / "out" / "cleaned" / f"{name}.parquet").is_file()
     assert (tmp_path / "out" / "cleaned" / "take_01.bvh").is_file()
     assert (tmp_path / "out" / "cleaned" / "report.html").is_file()
+    assert (tmp_path / "out" / "self" / "model" / "manifest.json").is_file()  # self-trained
     assert any((tmp_path / "out" / "experiments").glob("*.parquet"))
 
 
@@ -88,7 +91,9 @@ def test_readme_names_existing_pipelines(pipeline):
 @pytest.mark.slow
 def test_lab_commands_run_from_the_checkout():
     modules = sorted(set(re.findall(r"python -m (lab\.\w+)", README)))
-    assert modules == ["lab.demo", "lab.evaluation", "lab.generalisation"]
+    assert modules == [
+        "lab.demo", "lab.evaluation", "lab.generalisation", "lab.lodo", "lab.selftrain"
+    ]  # fmt: skip
     for module in modules:
         done = subprocess.run(
             [sys.executable, "-m", module, "--help"], cwd=ROOT, capture_output=True, text=True

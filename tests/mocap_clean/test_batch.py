@@ -193,9 +193,15 @@ def test_resume_reruns_after_config_change_and_force(tmp_path: Path, model_dir: 
     assert (first.manifest["status"] == STATUS_CLEANED).all()
     same = clean_batch([inp], model_dir, out, workers=1, progress=False)
     assert (same.manifest["status"] == STATUS_SKIPPED).all()
-    # new halvings: a new config hash, so every file is cleaned again (our own outputs replaced)
-    other = clean_batch([inp], model_dir, out, workers=1, halvings=5, progress=False)
+    # new halvings: a new config hash; replacing the earlier outputs needs overwrite, and then
+    # every file is cleaned again
+    with pytest.raises(MocapError, match="another model or settings"):
+        clean_batch([inp], model_dir, out, workers=1, halvings=5, progress=False)
+    other = clean_batch(
+        [inp], model_dir, out, workers=1, halvings=5, overwrite=True, progress=False
+    )
     assert (other.manifest["status"] == STATUS_CLEANED).all()
+    assert sorted(other.replaced) == ["take_000.bvh", "take_001.bvh", "take_002.bvh"]
     assert set(other.manifest["config_hash"]) != set(first.manifest["config_hash"])
     # a changed input is cleaned again
     f = inp / "take_001.bvh"
@@ -222,8 +228,9 @@ def test_resume_reruns_after_config_change_and_force(tmp_path: Path, model_dir: 
     # novel="correct": a new configuration, every file cleaned again, its novel cells corrected
     assert fixed.novel == "report" and fixed.n_novel > 0 and fixed.n_novel_corrected == 0
     novel = clean_batch(
-        [inp], model_dir, out, workers=1, halvings=5, novel="correct", progress=False
-    )
+        [inp], model_dir, out, workers=1, halvings=5, novel="correct", overwrite=True,
+        progress=False,
+    )  # fmt: skip
     assert (novel.manifest["status"] == STATUS_CLEANED).all()
     assert novel.novel == "correct" and novel.to_dict()["novel"] == "correct"
     assert novel.n_novel == fixed.n_novel == novel.n_novel_corrected

@@ -404,8 +404,8 @@ def test_clean_novel_report_and_correct(tmp_path: Path, model: Path, takes: Path
     }
     text = invoke("report", out).stdout
     assert f"{int(frames['novel'].sum())} novel cells left as they are" in " ".join(text.split())
-    # --novel correct: a new configuration, so every file is cleaned again
-    fixed = invoke(*args, "--novel", "correct")
+    # --novel correct: a new configuration, so every file is cleaned again (with --overwrite)
+    fixed = invoke(*args, "--novel", "correct", "--overwrite")
     assert fixed.exit_code in (0, 1), fixed.output
     assert "3 cleaned, 0 up to date" in fixed.stdout
     data = json.loads(invoke("report", out, "--json").stdout)

@@ -66,7 +66,7 @@ def test_every_report_column_is_defined_and_described_in_the_parquet(tmp_path) -
         {
             "file": ["a.bvh"], "sha256": ["0" * 64], "status": ["ok"], "error": [None],
             "output": ["a.bvh"], "seconds": [0.5], "config_hash": ["abc"],
-            "tool_version": ["0.1.0"],
+            "tool_version": ["0.1.0"], "model": ["m"], "training": ["given"],
         }
     )  # fmt: skip
     tables = {"frames": frames, "summary": summarize(frames), "manifest": manifest}
