@@ -28,7 +28,6 @@ import os
 import sys
 import threading
 import time
-import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,11 +35,11 @@ from typing import Any
 
 import pandas as pd
 
-from . import __version__
-from .cleanup import NOVEL_MODES, clean, clean_stretches
+from .batch_result import BatchResult
+from .cleanup import NOVEL_MODES
 from .engines import Engine, make_engine, run_tasks
-from .errors import ConfigError, MocapError, one_line
-from .io import normalise_read_options, read_motion, write_motion
+from .errors import ConfigError, MocapError
+from .io import normalise_read_options
 from .io.aliases import check_aliases
 from .io.atomic import check_not_input, check_writable_folder
 from .io.discovery import InputFile, discover_inputs
@@ -57,14 +56,12 @@ from .reports import (
     STATUS_PLANNED,
     STATUS_SKIPPED,
     SUMMARY_COLUMNS,
-    count_rows,
-    coverage_messages,
-    coverage_warnings,
     pandas_dtypes,
     summarize,
     write_table_parquet,
 )
-from .workers import limit_threads, single_thread_env
+from .tasks import FileTask, clean_file_task, failed_result, init_worker, manifest_row
+from .workers import single_thread_env
 
 __all__ = [
     "ENGINES",
@@ -76,175 +73,6 @@ __all__ = [
 
 #: the engines' names (:class:`~mocap_clean.engines.Engine`)
 ENGINES = tuple(e.value for e in Engine)
-
-
-# ----------------------------------------------------------------------------------- results
-@dataclass
-class BatchResult:
-    """What a batch did.
-
-    Attributes
-    ----------
-    out_dir : Path
-    manifest : DataFrame
-        One row per input file: ``file, sha256, status, error, output, seconds, config_hash,
-        tool_version, model, training`` (``output`` is relative to ``out_dir``; for a failed file
-        it names an earlier run's output still on disk, else it is empty; ``model``: the model
-        folder(s) that cleaned it; ``training``: ``"given"``, or how it was self-trained). ``status`` is ``"ok"`` (cleaned),
-        ``"skipped"`` (up to date), ``"failed"``, or ``"planned"`` in a dry run.
-    frames : DataFrame
-        The per-(file, frame, joint) table of every cleaned or skipped file.
-    summary : DataFrame
-        The per-(file, joint) table.
-    dry_run : bool
-    seconds : float
-        Wall time of the whole batch.
-    written : list of Path
-        The cleaned files written.
-    novel : {"report", "correct"}
-        What the batch did with novel cells (:func:`mocap_clean.cleanup.clean`).
-    bad_input : int
-        Files that failed for their own content (unreadable, another skeleton), not a bug or a
-        worker that died.
-    replaced : list of str
-        The cleaned files (relative to ``out_dir``) an earlier run made with another model or
-        settings, replaced with the reports under ``overwrite=True``.
-    """
-
-    out_dir: Path
-    manifest: pd.DataFrame
-    frames: pd.DataFrame
-    summary: pd.DataFrame
-    dry_run: bool = False
-    seconds: float = 0.0
-    written: list[Path] = field(default_factory=list)
-    novel: str = "report"
-    bad_input: int = 0
-    replaced: list[str] = field(default_factory=list)
-
-    def count(self, status: str) -> int:
-        """Number of files with the given manifest status."""
-        return int((self.manifest["status"] == status).sum()) if len(self.manifest) else 0
-
-    @property
-    def n_failed(self) -> int:
-        """Number of files that failed."""
-        return self.count(STATUS_FAILED)
-
-    @property
-    def n_unresolved(self) -> int:
-        """Number of (frame, joint) cells whose correction still fails the test."""
-        if not len(self.frames):
-            return 0
-        return int(self.frames["unresolved"].sum())
-
-    @property
-    def n_corrected(self) -> int:
-        """Number of (frame, joint) cells whose rotation was corrected."""
-        if not len(self.frames):
-            return 0
-        return int(self.frames["corrected"].sum())
-
-    def _cells(self, mask: Callable[[pd.DataFrame], Any]) -> int:
-        return int(mask(self.frames).sum()) if len(self.frames) else 0
-
-    @property
-    def n_novel(self) -> int:
-        """Number of novel cells (smooth motion outside the learned region), corrected or not."""
-        return self._cells(lambda f: f["novel"])
-
-    @property
-    def n_novel_corrected(self) -> int:
-        """Number of novel cells corrected (``novel="correct"``)."""
-        return self._cells(lambda f: f["novel"] & f["corrected"])
-
-    @property
-    def n_glitches_corrected(self) -> int:
-        """Number of corrected cells that are not novel (the glitches)."""
-        return self._cells(lambda f: f["corrected"] & ~f["novel"])
-
-    @property
-    def n_glitch_files(self) -> int:
-        """Number of files with some corrected glitch cell."""
-        if not len(self.frames):
-            return 0
-        f = self.frames
-        return int(f.loc[f["corrected"] & ~f["novel"], "file"].nunique())
-
-    @property
-    def n_one_sided(self) -> int:
-        """Number of cells of corrected excursions with a jump on one side only."""
-        return self._cells(lambda f: f["one_sided"])
-
-    @property
-    def all_bad_input(self) -> bool:
-        """Every file failed for its own content: the input is bad, nothing was cleaned."""
-        n = len(self.manifest)
-        return bool(n) and self.n_failed == n and self.bad_input == n
-
-    @property
-    def exit_code(self) -> int:
-        """0 when every file was cleaned (or skipped) with no unresolved frame; 2 when every file
-        failed for its content (bad input, as for one file read by ``inspect``); else 1 when
-        some files failed or some cells stayed unresolved."""
-        if self.all_bad_input:
-            return 2
-        return 1 if (self.n_failed or self.n_unresolved) else 0
-
-    @property
-    def failures(self) -> list[tuple[str, str]]:
-        """``(file, error)`` of every failed file, in input order."""
-        failed = self.manifest[self.manifest["status"] == STATUS_FAILED]
-        return list(zip(failed["file"], failed["error"], strict=True))
-
-    @property
-    def poor_coverage(self) -> pd.DataFrame:
-        """The (file, joint) pairs the model covers poorly
-        (:func:`mocap_clean.reports.coverage_warnings`)."""
-        return coverage_warnings(self.summary)
-
-    @property
-    def poor_coverage_messages(self) -> list[str]:
-        """One warning line per file the model covers poorly at some joints."""
-        return coverage_messages(self.summary)
-
-    def counts(self, by: str) -> list[dict[str, Any]]:
-        """Cell counts and the largest correction per ``"file"`` or per ``"joint"``
-        (:func:`mocap_clean.reports.count_rows`), as records."""
-        if not len(self.summary):
-            return []
-        return count_rows(self.summary, by).reset_index().to_dict(orient="records")
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-serialisable description (the CLI's ``--json`` output)."""
-        rows = self.manifest.astype(object).where(self.manifest.notna(), None)
-        warn = self.poor_coverage
-        return {
-            "out_dir": str(self.out_dir),
-            "dry_run": self.dry_run,
-            "files": len(self.manifest),
-            "cleaned": self.count(STATUS_CLEANED),
-            "skipped": self.count(STATUS_SKIPPED),
-            "failed": self.n_failed,
-            "planned": self.count(STATUS_PLANNED),
-            "corrected_cells": self.n_corrected,
-            "unresolved_cells": self.n_unresolved,
-            "novel": self.novel,
-            "novel_cells": self.n_novel,
-            "novel_corrected_cells": self.n_novel_corrected,
-            "glitch_corrected_cells": self.n_glitches_corrected,
-            "one_sided_cells": self.n_one_sided,
-            "replaced": list(self.replaced),
-            "largest_correction_deg": float(self.summary["max_correction_deg"].max())
-            if len(self.summary)
-            else 0.0,
-            "per_file": self.counts("file"),
-            "per_joint": self.counts("joint"),
-            "poor_coverage": warn.to_dict(orient="records"),
-            "seconds": round(self.seconds, 3),
-            "exit_code": self.exit_code,
-            "manifest": rows.to_dict(orient="records"),
-        }
 
 
 def config_hash(
@@ -280,175 +108,8 @@ def config_hash(
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-# ------------------------------------------------------------------------------ worker side
-@dataclass(frozen=True)
-class _Task:
-    """Everything a worker needs for one file (plain data: it crosses process boundaries)."""
-
-    index: int
-    label: str
-    input: str
-    output: str
-    relative: str
-    model_dir: str
-    model_hash: str
-    halvings: int
-    joints: tuple[str, ...] | None
-    novel: str
-    sha256: str
-    config_hash: str
-    read_options: tuple[tuple[str, Any], ...]
-    overwrite: bool
-    frames: FrameRange | None = None
-    aliases: tuple[tuple[str, str], ...] = ()
-    #: (model folder, its hash, first frame, end frame) per stretch, for a file cleaned by
-    #: several models (self-training); empty: the batch's model cleans the whole file.
-    pieces: tuple[tuple[str, str, int, int], ...] = ()
-    #: How the model that cleans the file was trained, for the manifest.
-    training: str = "given"
-
-
-_WORKER_LOCK = threading.Lock()
-_WORKER_MODELS: dict[tuple[str, str], Any] = {}
-#: where this worker process sends its per-joint progress (a process-pool queue), if anywhere
-_WORKER_PROGRESS: Any = None
-#: Model sets a worker keeps loaded (a self-trained batch cleans with one per fold).
-_WORKER_KEEP = 8
-
-
-def _worker_models(model_dir: str, model_hash: str) -> Any:
-    """The model set of this worker process, loaded once (and again only if the folder changed)."""
-    key = (model_dir, model_hash)
-    with _WORKER_LOCK:
-        models = _WORKER_MODELS.get(key)
-        if models is None:
-            models = ModelSet.load(model_dir)
-            if models.config_hash() != model_hash:
-                raise MocapError(
-                    "the model changed while the batch was running; run the batch again",
-                    file=model_dir,
-                )
-            while len(_WORKER_MODELS) >= _WORKER_KEEP:
-                del _WORKER_MODELS[next(iter(_WORKER_MODELS))]
-            _WORKER_MODELS[key] = models
-        return models
-
-
-def _init_worker(model_dir: str, model_hash: str, progress: Any = None) -> None:
-    """Process-pool initializer: limit threads, import the stack and load the model once;
-    ``progress`` is the queue the parent's bar reads the per-joint progress from."""
-    global _WORKER_PROGRESS
-    _WORKER_PROGRESS = progress
-    limit_threads()
-    # A model that fails to load here is reported per file by the task (an initializer that
-    # raises would break the whole pool instead).
-    with contextlib.suppress(Exception):
-        _worker_models(model_dir, model_hash)
-
-
-def _manifest_row(task: _Task, status: str, error: str | None, seconds: float) -> dict[str, Any]:
-    return {
-        "file": task.label,
-        "sha256": task.sha256,
-        "status": status,
-        "error": error,
-        "output": task.relative if status != STATUS_FAILED else None,
-        "seconds": float(seconds),
-        "config_hash": task.config_hash,
-        "tool_version": __version__,
-        "model": ", ".join(sorted({p[0] for p in task.pieces})) or task.model_dir,
-        "training": task.training,
-    }
-
-
-def _failed(task: _Task, error: str, seconds: float = 0.0) -> dict[str, Any]:
-    """The result of a file that failed: its manifest row and no frames."""
-    return {
-        "index": task.index,
-        "row": _manifest_row(task, STATUS_FAILED, error, seconds),
-        "frames": None,
-    }
-
-
-def _file_error(exc: MocapError, task: _Task) -> str:
-    """The one-line error of a failed file, without repeating the file the row already names."""
-    same = False
-    if exc.file is not None:
-        with contextlib.suppress(OSError):
-            same = Path(exc.file).resolve() == Path(task.input).resolve()
-    if not same:
-        return one_line(exc)
-    return one_line(MocapError(exc.reason, line=exc.line, frame=exc.frame, joint=exc.joint))
-
-
-def clean_file_task(task: _Task) -> dict[str, Any]:
-    """Read, clean and write one file; never raises for a problem with the file itself.
-
-    Returns
-    -------
-    dict
-        ``index``, ``row`` (the manifest row), ``frames`` (DataFrame or None), ``coverage``
-        (joint → node coverage of this file; the parent summarises all files at once) and
-        ``traceback`` (text, only for an unexpected exception: a bug).
-    """
-    limit_threads()
-    t0 = time.perf_counter()
-    try:
-        progress = _joint_progress(task.label)
-        if progress is not None:
-            progress(0, 0, "reading")
-        motion = read_motion(task.input, **dict(task.read_options))
-        joints = list(task.joints) if task.joints is not None else None
-        options = {
-            "halvings": task.halvings,
-            "joints": joints,
-            "file": task.label,
-            "novel": task.novel,
-            "frames": task.frames,
-            "aliases": dict(task.aliases) or None,
-            "progress": progress,
-        }
-        if task.pieces:
-            stretches = [(_worker_models(d, h), a, b) for d, h, a, b in task.pieces]
-            result = clean_stretches(motion, stretches, **options)
-        else:
-            result = clean(motion, _worker_models(task.model_dir, task.model_hash), **options)
-        frames, coverage = result.frames, result.coverage
-        output = Path(task.output)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        write_motion(result.motion, output, overwrite=task.overwrite)
-    except MocapError as exc:
-        return {
-            **_failed(task, _file_error(exc, task), time.perf_counter() - t0),
-            "bad_input": True,
-        }
-    except ValueError as exc:  # rigidmap and numpy report bad data as ValueError
-        return {**_failed(task, one_line(exc), time.perf_counter() - t0), "bad_input": True}
-    except Exception as exc:  # a bug: the file fails, the traceback is shown by the parent
-        error = f"internal error: {type(exc).__name__}: {one_line(exc)}"
-        return {
-            **_failed(task, error, time.perf_counter() - t0),
-            "traceback": traceback.format_exc(),
-        }
-    row = _manifest_row(task, STATUS_CLEANED, None, time.perf_counter() - t0)
-    return {"index": task.index, "row": row, "frames": frames, "coverage": coverage}
-
-
-def _joint_progress(label: str) -> Callable[[int, int, str], None] | None:
-    """The per-joint callback of one file, sending to the parent's bar (None without one)."""
-    queue = _WORKER_PROGRESS
-    if queue is None:
-        return None
-
-    def send(done: int, total: int, joint: str) -> None:
-        with contextlib.suppress(Exception):  # progress must never fail a file
-            queue.put_nowait((label, done, total, joint))
-
-    return send
-
-
 # The task function the executors run; tests swap it for one that crashes its worker.
-_TASK: Callable[[_Task], dict[str, Any]] = clean_file_task
+_TASK: Callable[[FileTask], dict[str, Any]] = clean_file_task
 
 
 # ------------------------------------------------------------------------------ parent side
@@ -626,7 +287,7 @@ def clean_batch(
     files = discover_inputs(inputs, recursive=recursive, exclude=[out_dir, model_path])
     outputs = [out_dir / f.relative for f in files]
     _check_outputs(files, outputs, [out_dir / name for name in REPORT_FILES.values()])
-    template = _Task(
+    template = FileTask(
         index=-1,
         label="",
         input="",
@@ -652,7 +313,7 @@ def clean_batch(
         pieces or {}, training or {},
     )  # fmt: skip
     if dry_run:
-        plan.rows.update({t.index: _manifest_row(t, STATUS_PLANNED, None, 0.0) for t in plan.tasks})
+        plan.rows.update({t.index: manifest_row(t, STATUS_PLANNED, None, 0.0) for t in plan.tasks})
 
     parts = _Collected()
     if not dry_run:
@@ -765,7 +426,7 @@ class _Plan:
 
     files: list[InputFile]
     outputs: list[Path]
-    tasks: list[_Task]
+    tasks: list[FileTask]
     rows: dict[int, dict[str, Any]]  # file index -> manifest row (filled in as tasks finish)
     skipped_labels: dict[str, str]  # previous label -> current label
     owned: set[int]  # files whose output on disk an earlier run wrote
@@ -784,7 +445,7 @@ class _Collected:
 def _plan(
     files: Sequence[InputFile],
     outputs: Sequence[Path],
-    template: _Task,
+    template: FileTask,
     options: Mapping[str, Mapping[str, Any]],
     previous: pd.DataFrame | None,
     force: bool,
@@ -841,7 +502,7 @@ def _plan(
             and exists
         )
         if up_to_date and not force:
-            plan.rows[i] = _manifest_row(task, STATUS_SKIPPED, None, 0.0)
+            plan.rows[i] = manifest_row(task, STATUS_SKIPPED, None, 0.0)
             plan.skipped_labels[str(prev["file"])] = f.label
             continue
         if exists and not overwrite and prev is None:
@@ -893,13 +554,13 @@ def _run_plan(
             engine,
             workers,
             scheduler,
-            initializer=_init_worker,
+            initializer=init_worker,
             initargs=(model_dir, model_hash, queue),
             max_tasks_per_child=max_tasks_per_child,
         )
         try:
             with single_thread_env():
-                run_tasks(runner, _TASK, plan.tasks, on_result, _failed)
+                run_tasks(runner, _TASK, plan.tasks, on_result, failed_result)
         finally:
             runner.close()
 
