@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import json
-import math
-import re
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -28,6 +25,13 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from . import __version__, glossary
+from .cli_output import (
+    print_batch,
+    print_failures,
+    print_json,
+    stderr_console,
+    stdout_console,
+)
 from .engines import Engine
 from .errors import ConfigError, MocapError, MocapWarning
 from .io import READERS, normalise_read_options, read_motion
@@ -120,39 +124,6 @@ def _warning_line(message: Warning | str, category: type[Warning], *args: Any, *
         typer.echo(f"warning: {' '.join(str(message).split())}", err=True)
     else:
         _show_warning(message, category, *args, **kw)
-
-
-def _stdout_console() -> Any:
-    from rich.console import Console
-
-    return Console(file=sys.stdout, soft_wrap=True)
-
-
-def _stderr_console() -> Any:
-    from rich.console import Console
-
-    return Console(file=sys.stderr, soft_wrap=True)
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values: NaN/inf → null, numpy scalars → Python, paths → strings."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if hasattr(value, "item") and callable(value.item) and getattr(value, "ndim", 1) == 0:
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    return str(value)
-
-
-def _print_json(value: Any) -> None:
-    typer.echo(json.dumps(_jsonable(value), indent=2, allow_nan=False))
 
 
 def _split(values: Sequence[str] | None) -> list[str] | None:
@@ -329,11 +300,11 @@ def inspect(
     if json_out:
         info = {k: v for k, v in info.items() if k not in ("joint_names", "rotation_orders")}
         info["n_joints"] = info.pop("joints")
-        _print_json({**info, "joints": joints})
+        print_json({**info, "joints": joints})
         return
     from rich.table import Table
 
-    console = _stdout_console()
+    console = stdout_console()
     head = Table(title=str(file), show_header=False)
     for key in ("format", "frames", "joints", "frame_rate", "duration_s"):
         head.add_row(key, str(info[key]))
@@ -431,9 +402,9 @@ def train(
         frames=_frame_range(frames, time),
     )
     if json_out:
-        _print_json(result.to_dict())
+        print_json(result.to_dict())
         return
-    console = _stdout_console()
+    console = stdout_console()
     if result.models is None:
         console.print(f"would train a model on {len(result.files)} files into {out}")
         return
@@ -539,39 +510,28 @@ def clean(
         result = _self_clean(inputs, out, options, json_out)
     else:
         result = clean_batch(inputs, model, out, **options)
-    _print_failures(result)
+    print_failures(result)
     for line in result.poor_coverage_messages:
         typer.echo(f"warning: {line}", err=True)
     if json_out:
-        _print_json(result.to_dict())
+        print_json(result.to_dict())
     elif not result.all_bad_input:
-        _print_batch(result, _stdout_console())
+        print_batch(result, stdout_console())
     raise typer.Exit(result.exit_code)
-
-
-def _print_failures(result: Any) -> None:
-    """One line per failed file on stderr: ``error:`` when every file failed for its content
-    (exit 2, like one bad file under ``inspect``), else ``failed:`` (exit 1, the batch went on)."""
-    word = "error" if result.all_bad_input else "failed"
-    for file, error in result.failures:
-        # "file:12: ..." as inspect prints a line number (the manifest keeps "line 12: ...")
-        line = re.match(r"line (\d+): ", error or "")
-        where = f"{file}:{line.group(1)}: {error[line.end() :]}" if line else f"{file}: {error}"
-        typer.echo(f"{word}: {where}", err=True)
 
 
 def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: bool) -> Any:
     """``clean`` without ``--model``: train on the inputs, clean them (:mod:`.selftrain`)."""
     from .selftrain import self_clean
 
-    console = _stdout_console()
+    console = stdout_console()
     say = (lambda line: None) if quiet else (lambda line: console.print(line, markup=False))
     say(f"no --model: training on the inputs themselves (models in {out / 'model'})")
     dry_run = options.pop("dry_run")
     done = self_clean(inputs, out, dry_run=dry_run, log=say, **options)
     if done.batch is None:
         if quiet:
-            _print_json({"dry_run": True, "self_trained": True, "planned": done.planned_files})
+            print_json({"dry_run": True, "self_trained": True, "planned": done.planned_files})
         say(f"dry run: would self-train and clean {len(done.planned_files)} files into {out}")
         raise typer.Exit(0)
     for label, info in done.trained.items():
@@ -582,63 +542,6 @@ def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: b
         )
         say(f"reuse with --model {out / label}")
     return done.batch
-
-
-def _print_batch(result: Any, console: Any) -> None:
-    info = result.to_dict()
-    if result.dry_run:
-        console.print(
-            f"dry run: would clean {info['planned']} files into {result.out_dir}, "
-            f"{info['skipped']} up to date"
-        )
-        return
-    console.print(
-        f"{info['files']} files: {info['cleaned']} cleaned, {info['skipped']} up to date, "
-        f"{info['failed']} failed; {info['corrected_cells']} cells corrected, "
-        f"{info['unresolved_cells']} unresolved ({result.seconds:.1f} s)"
-    )
-    if result.replaced:
-        names = ", ".join(result.replaced[:3]) + (", ..." if len(result.replaced) > 3 else "")
-        console.print(
-            f"replaced {_plural(len(result.replaced), 'cleaned file')} ({names}) and the reports "
-            "of an earlier clean with another model or settings (--overwrite)",
-            markup=False,
-            highlight=False,
-        )
-    if len(result.summary):
-        from .reports import print_summary
-
-        print_summary(result.out_dir, console, reports={"summary": result.summary})
-    console.print(f"reports in {result.out_dir} (mocap-clean report {result.out_dir})")
-    console.print(_outcome_line(result), markup=False, highlight=False)
-
-
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
-
-
-def _outcome_line(result: Any) -> str:
-    """The plain closing line of ``clean``: glitch cells corrected, and novel motion (left as it
-    is, or corrected as asked) when there was some."""
-    glitches, files = result.n_glitches_corrected, result.n_glitch_files
-    line = (
-        f"{_plural(glitches, 'glitch cell')} corrected in {_plural(files, 'file')}"
-        if glitches
-        else "no glitch cells corrected"
-    )
-    novel, fixed = result.n_novel, result.n_novel_corrected
-    if fixed:
-        line += (
-            f"; {_plural(fixed, 'cell')} of new motion outside the model corrected as asked "
-            "(--novel correct)"
-        )
-    if novel - fixed:
-        line += (
-            f"; {_plural(novel - fixed, 'cell')} of new motion outside the model left as "
-            + ("they are" if novel - fixed > 1 else "it is")
-            + " (see report)"
-        )
-    return line
 
 
 # --------------------------------------------------------------------------------- report
@@ -705,7 +608,7 @@ def report(
                 return []
             return count_rows(counted, by).reset_index().to_dict(orient="records")
 
-        _print_json(
+        print_json(
             {
                 "out_dir": str(out_dir),
                 "failed": failed,
@@ -723,7 +626,7 @@ def report(
             }
         )
     else:
-        console = _stdout_console()
+        console = stdout_console()
         print_summary(out_dir, console, reports=tables)
         if plots is not None:
             for line in plot_lines:
@@ -746,19 +649,19 @@ def run(
     """Run a pipeline file: train, clean, report. Paths in the file are relative to it."""
     from .pipeline import run_pipeline
 
-    err = _stderr_console()
+    err = stderr_console()
     result = run_pipeline(
         pipeline,
         overwrite=overwrite,
         force=force,
         dry_run=dry_run,
-        console=err if json_out else _stdout_console(),
+        console=err if json_out else stdout_console(),
         log=lambda line: err.print(line, markup=False, highlight=False),
     )
     if result.clean is not None:
-        _print_failures(result.clean)
+        print_failures(result.clean)
     if json_out:
-        _print_json(result.to_dict())
+        print_json(result.to_dict())
     raise typer.Exit(result.exit_code)
 
 
@@ -817,7 +720,7 @@ def experiment(
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TextColumn("{task.fields[label]}"),
-        console=_stderr_console(),
+        console=stderr_console(),
     )
     with bar:
         task = bar.add_task(name, total=None, label="")

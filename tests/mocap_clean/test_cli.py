@@ -16,7 +16,7 @@ import pytest
 from conftest import FIXTURES, ROOT, shared_file
 from typer.testing import CliRunner
 
-from mocap_clean import cli
+from mocap_clean import cli, cli_output
 
 #: The README's first command (after `python -m pip install -e .`); a test runs exactly this.
 README_COMMAND = "mocap-clean run pipelines/default.toml"
@@ -306,7 +306,7 @@ def _result(glitches: int, files: int, novel: int, fixed: int) -> SimpleNamespac
 
 
 def test_clean_closing_line_wording() -> None:
-    line = cli._outcome_line
+    line = cli_output.outcome_line
     assert line(_result(23, 2, 201, 0)) == (
         "23 glitch cells corrected in 2 files; 201 cells of new motion outside the model left "
         "as they are (see report)"
