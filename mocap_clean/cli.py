@@ -376,7 +376,7 @@ def train(
 ) -> None:
     """Train one Rigid Map per joint on recordings known to be good (--frames/--time: on the
     good part of each take only)."""
-    from .pipeline import train_model
+    from .trainer import train_model
 
     params: dict[str, Any] = {}
     if nodes is not None:
