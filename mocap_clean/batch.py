@@ -8,7 +8,9 @@ Two engines (:mod:`mocap_clean.engines`) share one code path: ``"process"`` is a
 :class:`~concurrent.futures.ProcessPoolExecutor` (spawn, worker recycling, one BLAS/numba thread per
 worker, the model loaded once per worker); ``"dask"`` is ``distributed.Client(...).get_executor()``
 on a given scheduler or a local cluster. Both receive the same task function through ``submit`` and
-are drained with ``concurrent.futures.wait``.
+are drained with ``concurrent.futures.wait``. A local batch with one file to clean runs it in this
+process instead, with the model set already loaded for the configuration hash (the same rows,
+reports and files; a spawned worker would import everything and load the model again).
 
 A file that fails (a :class:`~mocap_clean.MocapError` while reading or cleaning it, or a worker that dies
 while holding it) is recorded in the manifest with a one-line error and the batch goes on.
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -60,7 +63,15 @@ from .reports import (
     summarize,
     write_table_parquet,
 )
-from .tasks import FileTask, clean_file_task, failed_result, init_worker, manifest_row
+from .tasks import (
+    FileTask,
+    clean_file,
+    clean_file_task,
+    failed_result,
+    init_worker,
+    load_checked,
+    manifest_row,
+)
 from .workers import single_thread_env
 
 __all__ = [
@@ -318,7 +329,11 @@ def clean_batch(
     parts = _Collected()
     if not dry_run:
         out_dir.mkdir(parents=True, exist_ok=True)
-        if plan.tasks:
+        if len(plan.tasks) == 1 and engine == Engine.PROCESS:
+            # One file: clean it here with the model already loaded; a worker would import
+            # the stack and load the model again, most of the time of a one-file clean.
+            _run_here(plan, parts, progress, models, template.model_dir, model_hash)
+        elif plan.tasks:
             engine_args = (engine, workers, scheduler, template.model_dir, model_hash)
             _run_plan(plan, parts, progress, engine_args, max_tasks_per_child)
 
@@ -517,6 +532,52 @@ def _plan(
     return plan
 
 
+def _collect_result(plan: _Plan, parts: _Collected, result: dict[str, Any]) -> None:
+    """One finished task's result into ``parts``, its manifest row into ``plan.rows``."""
+    i = result["index"]
+    plan.rows[i] = result["row"]
+    if plan.rows[i]["status"] == STATUS_FAILED and i in plan.owned:
+        plan.rows[i]["output"] = plan.files[i].relative  # the earlier output, still there
+    if result.get("bad_input"):
+        parts.bad_input.add(i)
+    if result.get("frames") is not None:
+        parts.frames[i] = result["frames"]
+        parts.coverage[plan.files[i].label] = dict(result.get("coverage") or {})
+        parts.written.append(plan.outputs[i])
+    if result.get("traceback"):
+        print(
+            f"internal error while cleaning {result['row']['file']}:\n{result['traceback']}",
+            file=sys.stderr,
+        )
+
+
+def _run_here(
+    plan: _Plan,
+    parts: _Collected,
+    progress: bool,
+    models: ModelSet,
+    model_dir: str,
+    model_hash: str,
+) -> None:
+    """Run the plan's tasks in this process with ``models`` (the model set of ``model_dir``,
+    already loaded), as a worker would: the same results, rows and files."""
+    loaded: dict[tuple[str, str], ModelSet] = {(model_dir, model_hash): models}
+
+    def source(folder: str, folder_hash: str) -> ModelSet:
+        # a self-trained file is cleaned by the models of its folds, loaded here once each
+        key = (folder, folder_hash)
+        if key not in loaded:
+            loaded[key] = load_checked(folder, folder_hash)
+        return loaded[key]
+
+    with FileProgress(progress, len(plan.tasks), "cleaning") as bar:
+        for task in plan.tasks:
+            joints = functools.partial(bar.joint, task.label) if bar.active else None
+            result = clean_file(task, source, joints)
+            _collect_result(plan, parts, result)
+            bar.advance(result["row"]["file"])
+
+
 def _run_plan(
     plan: _Plan,
     parts: _Collected,
@@ -528,21 +589,7 @@ def _run_plan(
     collecting each result into ``parts`` and its manifest row into ``plan.rows``."""
 
     def on_result(result: dict[str, Any]) -> None:
-        i = result["index"]
-        plan.rows[i] = result["row"]
-        if plan.rows[i]["status"] == STATUS_FAILED and i in plan.owned:
-            plan.rows[i]["output"] = plan.files[i].relative  # the earlier output, still there
-        if result.get("bad_input"):
-            parts.bad_input.add(i)
-        if result.get("frames") is not None:
-            parts.frames[i] = result["frames"]
-            parts.coverage[plan.files[i].label] = dict(result.get("coverage") or {})
-            parts.written.append(plan.outputs[i])
-        if result.get("traceback"):
-            print(
-                f"internal error while cleaning {result['row']['file']}:\n{result['traceback']}",
-                file=sys.stderr,
-            )
+        _collect_result(plan, parts, result)
         bar.advance(result["row"]["file"])
 
     engine, workers, scheduler, model_dir, model_hash = engine_args

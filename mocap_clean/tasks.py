@@ -1,6 +1,8 @@
 """One file's task in a batch worker: read it, clean it with the worker's model set, write it,
 and return its manifest row and frames (:func:`clean_file_task`); the worker-side state (the
 model sets a worker keeps loaded, where it sends per-joint progress) lives here too.
+:func:`clean_file` is the same work with the model sets and the progress callback given, for a
+batch of one file run in the parent process.
 
 Tasks are plain data (:class:`FileTask`): they cross process boundaries to any engine of
 :mod:`mocap_clean.engines`.
@@ -26,7 +28,19 @@ from .motion import FrameRange
 from .reports import STATUS_CLEANED, STATUS_FAILED
 from .workers import limit_threads
 
-__all__ = ["FileTask", "clean_file_task", "failed_result", "init_worker", "manifest_row"]
+__all__ = [
+    "FileTask",
+    "ModelSource",
+    "clean_file",
+    "clean_file_task",
+    "failed_result",
+    "init_worker",
+    "load_checked",
+    "manifest_row",
+]
+
+#: ``models(model_dir, model_hash)``: the loaded model set of a folder, checked against its hash
+ModelSource = Callable[[str, str], ModelSet]
 
 
 @dataclass(frozen=True)
@@ -64,18 +78,24 @@ _WORKER_PROGRESS: Any = None
 _WORKER_KEEP = 8
 
 
-def _worker_models(model_dir: str, model_hash: str) -> Any:
+def load_checked(model_dir: str, model_hash: str) -> ModelSet:
+    """The model set in ``model_dir``, which must still have the hash the batch planned with."""
+    models = ModelSet.load(model_dir)
+    if models.config_hash() != model_hash:
+        raise MocapError(
+            "the model changed while the batch was running; run the batch again",
+            file=model_dir,
+        )
+    return models
+
+
+def _worker_models(model_dir: str, model_hash: str) -> ModelSet:
     """The model set of this worker process, loaded once (and again only if the folder changed)."""
     key = (model_dir, model_hash)
     with _WORKER_LOCK:
         models = _WORKER_MODELS.get(key)
         if models is None:
-            models = ModelSet.load(model_dir)
-            if models.config_hash() != model_hash:
-                raise MocapError(
-                    "the model changed while the batch was running; run the batch again",
-                    file=model_dir,
-                )
+            models = load_checked(model_dir, model_hash)
             while len(_WORKER_MODELS) >= _WORKER_KEEP:
                 del _WORKER_MODELS[next(iter(_WORKER_MODELS))]
             _WORKER_MODELS[key] = models
@@ -130,7 +150,34 @@ def _file_error(exc: MocapError, task: FileTask) -> str:
 
 
 def clean_file_task(task: FileTask) -> dict[str, Any]:
+    """Read, clean and write one file in a worker process (one thread, the worker's model sets,
+    progress to the parent's queue); never raises for a problem with the file itself.
+
+    Returns
+    -------
+    dict
+        As :func:`clean_file`.
+    """
+    limit_threads()
+    return clean_file(task, _worker_models, _joint_progress(task.label))
+
+
+def clean_file(
+    task: FileTask,
+    models: ModelSource,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> dict[str, Any]:
     """Read, clean and write one file; never raises for a problem with the file itself.
+
+    Parameters
+    ----------
+    task : FileTask
+        The file and the cleaning options.
+    models : callable
+        ``models(model_dir, model_hash)`` → the model set of that folder (loaded once and
+        checked against the hash by the caller's cache).
+    progress : callable, optional
+        ``progress(done, total, joint)`` per joint cleaned (``total`` 0: ``joint`` names a step).
 
     Returns
     -------
@@ -139,10 +186,8 @@ def clean_file_task(task: FileTask) -> dict[str, Any]:
         (joint → node coverage of this file; the parent summarises all files at once) and
         ``traceback`` (text, only for an unexpected exception: a bug).
     """
-    limit_threads()
     t0 = time.perf_counter()
     try:
-        progress = _joint_progress(task.label)
         if progress is not None:
             progress(0, 0, "reading")
         motion = read_motion(task.input, **dict(task.read_options))
@@ -157,10 +202,10 @@ def clean_file_task(task: FileTask) -> dict[str, Any]:
             "progress": progress,
         }
         if task.pieces:
-            stretches = [(_worker_models(d, h), a, b) for d, h, a, b in task.pieces]
+            stretches = [(models(d, h), a, b) for d, h, a, b in task.pieces]
             result = clean_stretches(motion, stretches, **options)
         else:
-            result = clean(motion, _worker_models(task.model_dir, task.model_hash), **options)
+            result = clean(motion, models(task.model_dir, task.model_hash), **options)
         frames, coverage = result.frames, result.coverage
         output = Path(task.output)
         output.parent.mkdir(parents=True, exist_ok=True)

@@ -319,6 +319,57 @@ def test_worker_crash_is_a_failed_file(tmp_path: Path, model_dir: Path, monkeypa
     assert sum(s == STATUS_CLEANED for s in status.values()) == 6
 
 
+# ------------------------------------------------------------------------- one file here
+def _without_seconds(manifest: pd.DataFrame, name: str) -> dict:
+    row = manifest[manifest["file"].map(lambda f: Path(f).name) == name].iloc[0].to_dict()
+    row.pop("seconds")
+    # a column with no value at all holds None, one beside strings NaN: both are "none"
+    return {k: None if v is None or (isinstance(v, float) and np.isnan(v)) else v
+            for k, v in row.items()}  # fmt: skip
+
+
+def test_one_file_is_cleaned_in_this_process(tmp_path: Path, model_dir: Path, monkeypatch):
+    (take,) = _copy_takes(tmp_path / "in", 1)
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a one-file batch started a worker pool")
+
+    monkeypatch.setattr(batch_mod, "make_engine", no_pool)
+    result = clean_batch([take], model_dir, tmp_path / "out", workers=2, progress=False)
+    assert list(result.manifest["status"]) == [STATUS_CLEANED]
+    assert (tmp_path / "out" / take.name).is_file() and len(result.frames)
+    # a broken file fails here as in a worker: a manifest row, no exception
+    (tmp_path / "bad").mkdir()
+    bad = tmp_path / "bad" / "broken_empty.bvh"
+    bad.write_text("")
+    failed = clean_batch([bad], model_dir, tmp_path / "out_bad", progress=False)
+    assert list(failed.manifest["status"]) == [STATUS_FAILED] and failed.all_bad_input
+
+
+@pytest.mark.slow
+def test_one_file_here_is_the_same_as_in_a_worker(tmp_path: Path, model_dir: Path) -> None:
+    inp = tmp_path / "in"
+    take = _copy_takes(inp, 2)[0]
+    _break_files(inp)
+    here = clean_batch([take], model_dir, tmp_path / "here", progress=False)
+    pool = clean_batch([inp], model_dir, tmp_path / "pool", workers=2, progress=False)
+    assert _without_seconds(here.manifest, take.name) == _without_seconds(pool.manifest, take.name)
+    assert (tmp_path / "here" / take.name).read_bytes() == (
+        tmp_path / "pool" / take.name
+    ).read_bytes()
+    pooled = pool.frames[pool.frames["file"] == here.frames["file"].iloc[0]]
+    pd.testing.assert_frame_equal(here.frames.reset_index(drop=True), pooled.reset_index(drop=True))
+    pd.testing.assert_frame_equal(
+        here.summary.reset_index(drop=True),
+        pool.summary[pool.summary["file"] == here.summary["file"].iloc[0]].reset_index(drop=True),
+    )
+    # every broken file: the same one-line error alone as among others
+    for name in ("broken_truncated.bvh", "broken_garbage.bvh", "broken_skeleton.bvh"):
+        alone = clean_batch([inp / name], model_dir, tmp_path / f"alone_{name}", progress=False)
+        assert _without_seconds(alone.manifest, name) == _without_seconds(pool.manifest, name)
+        assert alone.exit_code == 2
+
+
 # ------------------------------------------------------------------------------ safety
 def test_never_writes_over_an_input(tmp_path: Path, model_dir: Path) -> None:
     inp = tmp_path / "in"
