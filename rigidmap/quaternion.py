@@ -5,16 +5,20 @@ Convention: arrays of shape ``(..., 4)``, **scalar first** ``(w, x, y, z)``, flo
 the Euler conversions take ``degrees=True``, in scipy's argument order (``from_euler(seq, angles)``).
 
 scipy's :class:`~scipy.spatial.transform.Rotation` is scalar last by default; the conversions in this
-module pass ``scalar_first=True`` and are the only place that boundary is crossed.
+module pass ``scalar_first=True`` and are the only place that boundary is crossed. scipy is
+imported by the functions that need it: :func:`as_euler` is numpy (it writes cleaned files), and
+importing ``scipy.spatial`` costs a reader or a command that needs no other part of it ~0.4 s.
 """
 
 from __future__ import annotations
 
-import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
 
 __all__ = [
     "align_hemisphere",
@@ -339,6 +343,8 @@ def from_rotation(rotation: Rotation) -> Array:
 
 def as_rotation(q: ArrayLike) -> Rotation:
     """Quaternions ``(..., 4)`` scalar first → scipy ``Rotation`` (normalised)."""
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_quat(normalize(q), scalar_first=True)
 
 
@@ -384,6 +390,8 @@ def from_euler(seq: str, angles: ArrayLike, *, degrees: bool = False) -> Array:
     angles = np.asarray(angles, dtype=np.float64)
     if angles.shape[-1] != 3:
         raise ValueError(f"Expected `angles` to have shape (..., 3), got {angles.shape}.")
+    from scipy.spatial.transform import Rotation
+
     rot = Rotation.from_euler(check_seq(seq), angles.reshape(-1, 3), degrees=degrees)
     return from_rotation(rot).reshape(*angles.shape[:-1], 4)
 
@@ -403,15 +411,61 @@ def as_euler(q: ArrayLike, seq: str, *, degrees: bool = False) -> Array:
     Returns
     -------
     ndarray, shape (..., 3)
-        Angles, radians (degrees with ``degrees=True``). At gimbal lock the third angle is 0.
+        Angles, radians (degrees with ``degrees=True``), in ``[-π, π]``; the second in
+        ``[-π/2, π/2]`` for Tait–Bryan orders and ``[0, π]`` for proper Euler orders. At gimbal
+        lock the third angle is 0 (silently; the rotation is still exact).
+
+    Notes
+    -----
+    The direct quaternion method of Bernardes & Viollet (PLoS ONE 17(11), 2022), which scipy's
+    ``Rotation.as_euler`` uses, with scipy's arithmetic step by step (its normalisation, its
+    singularity threshold, its wrap into ``[-π, π]``), so that the angles are the same floats
+    (tested bitwise on every order), in numpy without importing scipy.
     """
+    seq = check_seq(seq)
     q = as_quat(q)
-    rot = as_rotation(q.reshape(-1, 4))
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        # Gimbal lock: scipy warns and sets the third angle to zero; the rotation is still exact.
-        warnings.simplefilter("ignore", UserWarning)
-        e = rot.as_euler(check_seq(seq), degrees=degrees)
-    return e.reshape(*q.shape[:-1], 3)
+    shape = q.shape[:-1]
+    q = normalize(q.reshape(-1, 4))
+    # scipy normalises again, summing the squares in its own (x, y, z, w) order
+    w, v = q[:, 0], (q[:, 1], q[:, 2], q[:, 3])
+    norm = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + w * w)
+    w = w / norm
+    v = tuple(c / norm for c in v)
+    # the paper's algorithm is extrinsic: an intrinsic sequence is the reversed extrinsic one
+    i, j, k = ("XYZ".index(a) for a in seq[::-1])
+    proper = i == k
+    if proper:
+        k = 3 - i - j
+    sign = (i - j) * (j - k) * (k - i) // 2  # +1 for an even permutation (i, j, k), -1 odd
+    if proper:
+        a, b, c, d = w, v[i], v[j], v[k] * sign
+    else:
+        a, b, c, d = w - v[j], v[i] + v[k] * sign, v[j] + w, v[k] * sign - v[i]
+    angles = np.zeros((len(q), 3))
+    with np.errstate(invalid="ignore"):
+        middle = 2.0 * np.arctan2(np.hypot(c, d), np.hypot(a, b))
+        half_sum = np.arctan2(b, a)
+        half_diff = np.arctan2(d, c)
+    at_zero = np.abs(middle) <= 1e-7
+    at_pi = np.abs(middle - np.pi) <= 1e-7
+    regular = ~(at_zero | at_pi)
+    # intrinsic: the first and third angles swap places
+    angles[:, 2] = np.where(regular, half_sum - half_diff, 0.0)
+    third = np.where(
+        regular, half_sum + half_diff, np.where(at_zero, 2.0 * half_sum, 2.0 * half_diff)
+    )
+    if proper:
+        angles[:, 1] = middle
+        angles[:, 0] = third
+    else:
+        angles[:, 1] = middle - np.pi / 2
+        angles[:, 0] = third * sign
+    angles = np.where(
+        angles < -np.pi, angles + 2 * np.pi, np.where(angles > np.pi, angles - 2 * np.pi, angles)
+    )
+    if degrees:
+        angles = np.rad2deg(angles)
+    return angles.reshape(*shape, 3)
 
 
 def euler_nearest(q: ArrayLike, seq: str, reference: ArrayLike, *, degrees: bool = False) -> Array:

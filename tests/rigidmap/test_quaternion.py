@@ -107,6 +107,56 @@ def test_euler_conversions_match_scipy(seq, degrees):
     assert Q.as_euler(q.reshape(3, 100, 4), seq, degrees=degrees).shape == (3, 100, 3)
 
 
+@pytest.mark.parametrize("degrees", [False, True])
+@pytest.mark.parametrize("seq", ORDERS)
+def test_as_euler_is_scipys_floats_exactly(seq, degrees):
+    rng = np.random.default_rng(zlib.crc32(f"exact{seq}{degrees}".encode()))
+    # any rotations, unnormalised and of either sign, plus the singular middle angles
+    # (0 and ±90° for Tait–Bryan, 0 and 180° for proper orders) and quarter turns
+    middles = [0.0, 90.0, -90.0, 180.0, 45.0, 1e-6]
+    angles = np.column_stack(
+        [rng.uniform(-180, 180, 3000), rng.choice(middles, 3000), rng.uniform(-180, 180, 3000)]
+    )
+    q = np.concatenate(
+        [
+            rng.normal(size=(20_000, 4)) * rng.uniform(0.1, 10.0, (20_000, 1)),
+            Q.from_euler(seq, angles, degrees=True),
+            Q.from_euler(seq, np.round(angles / 90.0) * 90.0, degrees=True),
+        ]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # scipy's gimbal-lock warning
+        # normalised first, as the conversion does before it hands rows to scipy's arithmetic
+        expected = rot(Q.normalize(q)).as_euler(seq, degrees=degrees)
+    got = Q.as_euler(q, seq, degrees=degrees)
+    assert np.array_equal(got, expected)
+
+
+@settings(max_examples=200, deadline=None)
+@given(q=unit_quats, seq=st.sampled_from(ORDERS), scale=st.floats(0.01, 100.0))
+def test_as_euler_property_same_as_scipy_and_round_trips(q, seq, scale):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        expected = rot(Q.normalize(q * scale)).as_euler(seq, degrees=True)
+    e = Q.as_euler(q * scale, seq, degrees=True)
+    assert np.array_equal(e, expected)
+    assert np.all(np.abs(e) <= 180.0)
+    assert same_rotation(Q.from_euler(seq, e, degrees=True), q, atol=1e-9)
+
+
+def test_as_euler_needs_no_scipy():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import numpy as np; from rigidmap import quaternion as Q; "
+        "Q.as_euler(Q.random(10, seed=0), 'ZXY', degrees=True); "
+        "print(any(m.startswith('scipy') for m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def test_euler_angles_are_radians_unless_degrees():
     quarter_z = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # 90° about z
     np.testing.assert_allclose(Q.from_euler("ZXY", [np.pi / 2, 0.0, 0.0]), quarter_z, atol=1e-15)
