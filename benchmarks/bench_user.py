@@ -23,6 +23,9 @@ command's tree, from ``os.wait4``):
 
 ``--tree DIR`` runs the code of another checkout (its ``rigidmap``/``mocap_clean``/``lab``), so
 that one script measures two trees on the same inputs, e.g. ``--tree /tmp/mc_before``.
+``--against DIR`` measures the cold commands of that checkout too, each run of it right after
+the same run of ``--tree`` (on a shared machine the load drifts; runs taken in turn see the
+same drift), and prints its medians beside.
 
 Run from the project root::
 
@@ -110,25 +113,34 @@ def median_of(samples: list[tuple[float, float, float]]) -> dict[str, Any]:
 
 
 def cold_part(
-    tmp: Path, take: Path, train: Path | None, model: Path, env: dict[str, str], runs: int
-):
+    tmp: Path,
+    take: Path,
+    train: Path | None,
+    model: Path,
+    envs: list[dict[str, str]],
+    runs: int,
+) -> list[dict[str, Any]]:
+    """The cold commands in each environment of ``envs`` (one per tree), run ``r`` of every tree
+    taken in turn; one result per environment."""
     py = [sys.executable, "-m", "mocap_clean"]
-    out: dict[str, Any] = {}
-    samples = []
-    for r in range(runs):
-        dest = tmp / f"cold_clean_{r}"
-        samples.append(
-            run_cold([*py, "clean", str(take), "--model", str(model), "--out", str(dest)], env)
-        )
-    out["clean"] = median_of(samples)
-    out["inspect"] = median_of([run_cold([*py, "inspect", str(take)], env) for _ in range(runs)])
-    if train is None:
-        return out
-    samples = []
-    for r in range(runs):
-        dest = tmp / f"cold_model_{r}"
-        samples.append(run_cold([*py, "train", str(train), "--out", str(dest)], env))
-    out["train"] = median_of(samples)
+    commands: dict[str, Any] = {
+        "clean": lambda r, t: [
+            *py, "clean", str(take), "--model", str(model), "--out", str(tmp / f"clean_{t}_{r}")
+        ],
+        "inspect": lambda r, t: [*py, "inspect", str(take)],
+    }  # fmt: skip
+    if train is not None:
+        commands["train"] = lambda r, t: [
+            *py, "train", str(train), "--out", str(tmp / f"model_{t}_{r}")
+        ]  # fmt: skip
+    out: list[dict[str, Any]] = [{} for _ in envs]
+    for key, make in commands.items():
+        samples: list[list[tuple[float, float, float]]] = [[] for _ in envs]
+        for r in range(runs):
+            for t, env in enumerate(envs):
+                samples[t].append(run_cold(make(r, t), env))
+        for t in range(len(envs)):
+            out[t][key] = median_of(samples[t])
     return out
 
 
@@ -273,9 +285,8 @@ def pipeline_part(tree: Path, env: dict[str, str], runs: int, tmp: Path):
     return {k: res[k] for k in keep} | {"read_write_s": res["read_write_seconds"]}
 
 
-def report(res: dict[str, Any]) -> list[str]:
-    lines = [f"bench_user ({res['tree']}): medians of {res['runs']} runs, {os.cpu_count()} CPUs"]
-    cold = res.get("cold", {})
+def cold_lines(cold: dict[str, Any]) -> list[str]:
+    lines = []
     for key in ("clean", "inspect", "train"):
         if key in cold:
             c = cold[key]
@@ -283,6 +294,15 @@ def report(res: dict[str, Any]) -> list[str]:
                 f"  cold {key:<8} {c['wall_s']:6.2f} s wall (first {c['first_s']:5.2f} s), "
                 f"{c['cpu_s']:6.2f} s CPU, peak {c['peak_mb']:5.0f} MB"
             )
+    return lines
+
+
+def report(res: dict[str, Any]) -> list[str]:
+    lines = [f"bench_user ({res['tree']}): medians of {res['runs']} runs, {os.cpu_count()} CPUs"]
+    lines += cold_lines(res.get("cold", {}))
+    if "against" in res:
+        lines.append(f"  against {res['against']['tree']}, runs taken in turn:")
+        lines += cold_lines(res["against"]["cold"])
     if "batch" in res:
         c = res["batch"]["clean_10_files_2_workers"]
         lines.append(
@@ -321,6 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=3066, help="frames of the take")
     parser.add_argument("--train-frames", type=int, default=5550)
     parser.add_argument("--tree", type=Path, default=ROOT, help="checkout whose code runs")
+    parser.add_argument(
+        "--against", type=Path, default=None, help="another checkout, cold commands in turn"
+    )
     parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {PARTS}")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument(
@@ -348,7 +371,13 @@ def main(argv: list[str] | None = None) -> int:
             subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
         if "cold" not in skip:
             with_train = None if "train" in skip else train
-            res["cold"] = cold_part(tmp, take, with_train, model, env, args.runs)
+            envs = [env]
+            if args.against is not None:
+                envs.append({**os.environ, "PYTHONPATH": str(args.against.resolve())})
+            colds = cold_part(tmp, take, with_train, model, envs, args.runs)
+            res["cold"] = colds[0]
+            if args.against is not None:
+                res["against"] = {"tree": str(args.against.resolve()), "cold": colds[1]}
         if "batch" not in skip:
             res["batch"] = batch_part(tmp, take, model, env, args.runs)
         if "hot" not in skip:
