@@ -87,18 +87,37 @@ def make_inputs(folder: Path, take_frames: int, train_frames: int) -> tuple[Path
     return take, train
 
 
+# Linux keeps a process's peak RSS across exec, and a child starts from its parent's: a command
+# started from this script (100+ MB of imports) would never show a peak below this script's.
+# A small launcher process starts it instead and reports what os.wait4 says of it.
+_LAUNCHER = """
+import json, os, sys, time
+t0 = time.perf_counter()
+pid = os.posix_spawnp(sys.argv[2], sys.argv[2:], os.environ)
+_, status, ru = os.wait4(pid, 0)
+wall = time.perf_counter() - t0
+with open(sys.argv[1], "w") as fh:
+    json.dump([wall, ru.ru_maxrss / 1024.0, ru.ru_utime + ru.ru_stime,
+               os.waitstatus_to_exitcode(status)], fh)
+"""
+
+
 def run_cold(cmd: list[str], env: dict[str, str]) -> tuple[float, float, float]:
     """Wall seconds, peak RSS (MB) and CPU seconds (user + system, its waited-for children
     included) of one command in a fresh process."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    err = proc.stderr.read().decode() if proc.stderr else ""
-    if proc.returncode not in (0, 1):
-        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}:\n{err}")
-    return wall, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
+    # Run from the tree named by PYTHONPATH: ``python -m`` puts the working folder first on
+    # sys.path, so run from this project's root it would run this tree's code whatever --tree says.
+    cwd = env.get("PYTHONPATH") or None
+    with tempfile.NamedTemporaryFile(suffix=".json") as out:
+        launch = [sys.executable, "-S", "-c", _LAUNCHER, out.name, *cmd]
+        proc = subprocess.run(
+            launch, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
+        wall, peak, cpu, code = json.loads(Path(out.name).read_text())
+    if code not in (0, 1):
+        err = proc.stderr.decode(errors="replace")
+        raise RuntimeError(f"{' '.join(cmd)} exited {code}:\n{err}")
+    return wall, peak, cpu
 
 
 def median_of(samples: list[tuple[float, float, float]]) -> dict[str, Any]:
@@ -368,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.model is None:
             py = [sys.executable, "-m", "mocap_clean"]
             cmd = [*py, "train", str(train), "--out", str(model)]
-            subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(cmd, env=env, cwd=tree, check=True, stdout=subprocess.DEVNULL)
         if "cold" not in skip:
             with_train = None if "train" in skip else train
             envs = [env]
