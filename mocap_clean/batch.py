@@ -31,6 +31,7 @@ import os
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +42,7 @@ import pandas as pd
 from .batch_result import BatchResult
 from .cleanup import NOVEL_MODES
 from .engines import Engine, make_engine, run_tasks
-from .errors import ConfigError, MocapError
+from .errors import ConfigError, MocapError, MocapWarning
 from .io import normalise_read_options
 from .io.aliases import check_aliases
 from .io.atomic import check_not_input, check_writable_folder
@@ -544,6 +545,8 @@ def _collect_result(plan: _Plan, parts: _Collected, result: dict[str, Any]) -> N
         parts.frames[i] = result["frames"]
         parts.coverage[plan.files[i].label] = dict(result.get("coverage") or {})
         parts.written.append(plan.outputs[i])
+    for text in result.get("warnings") or ():
+        warnings.warn(MocapWarning(text), stacklevel=2)
     if result.get("traceback"):
         print(
             f"internal error while cleaning {result['row']['file']}:\n{result['traceback']}",

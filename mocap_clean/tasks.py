@@ -14,6 +14,7 @@ import contextlib
 import threading
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 
 from . import __version__
 from .cleanup import clean, clean_stretches
-from .errors import MocapError, one_line
+from .errors import MocapError, MocapWarning, one_line
 from .io import read_motion, write_motion
 from .models import ModelSet
 from .motion import FrameRange
@@ -184,8 +185,28 @@ def clean_file(
     dict
         ``index``, ``row`` (the manifest row), ``frames`` (DataFrame or None), ``coverage``
         (joint → node coverage of this file; the parent summarises all files at once) and
-        ``traceback`` (text, only for an unexpected exception: a bug).
+        ``traceback`` (text, only for an unexpected exception: a bug) and ``warnings`` (the
+        one-line messages of the :class:`MocapWarning` raised while reading it).
     """
+    # A reader's tolerated defects go back with the result, so that the parent shows them the
+    # same way whether the file was cleaned here or in a worker process.
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MocapWarning)
+        result = _clean_file(task, models, progress)
+    notes = []
+    for w in caught:
+        if issubclass(w.category, MocapWarning):
+            notes.append(one_line(w.message))  # type: ignore[arg-type]
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+    return {**result, "warnings": notes}
+
+
+def _clean_file(
+    task: FileTask,
+    models: ModelSource,
+    progress: Callable[[int, int, str], None] | None,
+) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         if progress is not None:

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from conftest import FIXTURES
 
-from mocap_clean import MocapError, read_motion
+from mocap_clean import MocapError, MocapWarning, read_motion
 from mocap_clean import batch as batch_mod
 from mocap_clean.batch import clean_batch
 from mocap_clean.errors import ConfigError
@@ -447,3 +447,35 @@ def test_bad_options_fail_before_any_work(tmp_path: Path, model_dir: Path) -> No
     with pytest.raises(MocapError, match="model folder not found"):
         clean_batch([inp], tmp_path / "nomodel", out, progress=False)
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ warnings
+def _short_parameter_c3d(path: Path) -> Path:
+    """The C3D fixture with its header declaring one parameter block fewer than its records use:
+    read with a MocapWarning (and otherwise as the fixture)."""
+    data = bytearray((FIXTURES / "c3d" / "rotations.c3d").read_bytes())
+    at = (data[0] - 1) * 512 + 2
+    data[at] -= 1
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.mark.slow
+def test_reader_warnings_reach_the_caller_from_here_and_from_workers(tmp_path: Path) -> None:
+    """A tolerated defect is one MocapWarning naming the file, whether the file was cleaned in
+    this process (one file) or in a worker process (a batch)."""
+    c3d = FIXTURES / "c3d" / "rotations.c3d"
+    model = tmp_path / "model"
+    train_model([c3d], model, map_params=SMALL_MAP, max_patterns=300, progress=False)
+    inp = tmp_path / "in"
+    bad = [_short_parameter_c3d(inp / f"short_{i}.c3d") for i in range(2)]
+    shutil.copy(c3d, inp / "fine.c3d")
+    for files, workers, out in (([bad[0]], 1, "here"), ([inp], 2, "pool")):
+        with pytest.warns(MocapWarning) as seen:
+            result = clean_batch(files, model, tmp_path / out, workers=workers, progress=False)
+        assert set(result.manifest["status"]) == {STATUS_CLEANED}
+        texts = [str(w.message) for w in seen if issubclass(w.category, MocapWarning)]
+        named = sorted(p.name for p in (bad if workers > 1 else bad[:1]))
+        assert sorted(Path(t.split(":")[0]).name for t in texts) == named, texts
+        assert all("parameter blocks" in t and "\n" not in t for t in texts)
