@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from rigidmap import quaternion as quat
+from rigidmap.boundary._radii import interior_radii_rows
 from rigidmap.boundary.hull import hull_distances, tangent_rows
 from rigidmap.boundary.pools import Exemplars
 from rigidmap.boundary.surface import surface_rows
@@ -105,23 +106,36 @@ def leave_out_blocks(
 
 def interior_radii(points: Array, index: NearestIndex, k: int) -> Array:
     """Radius of the largest ball about each exemplar inside the tangent hull of its ``k``
-    nearest others (radians; 0 for an extreme exemplar), shape (N,)."""
+    nearest others (radians; 0 for an extreme exemplar), shape (N,).
+
+    Compiled hulls (:func:`rigidmap.boundary._radii.interior_radii_rows`); an exemplar whose hull
+    they cannot close (NaN) is computed by Qhull instead, as every exemplar was before.
+    """
     n = points.shape[0]
     idx, _ = index.query(points, k=k + 1)
     idx = idx.reshape(n, k + 1)
     others = _drop_self(idx, k)
-    rad = np.zeros(n)
     if k < 4:
-        return rad  # a hull with < 4 points has no interior in 3-D
-    P = np.empty((k, 3))
-    for i in range(n):
-        tangent_rows(points[i], points, others[i], P)
+        return np.zeros(n)  # a hull with < 4 points has no interior in 3-D
+    rad = interior_radii_rows(points, others)
+    redo = np.flatnonzero(np.isnan(rad))
+    if redo.size:
+        rad[redo] = _qhull_radii(points, others[redo], redo)
+    return rad
+
+
+def _qhull_radii(points: Array, others: IntArray, rows: IntArray) -> Array:
+    """:func:`interior_radii` of exemplars ``rows`` by one Qhull call each."""
+    rad = np.zeros(rows.size)
+    P = np.empty((others.shape[1], 3))
+    for j, i in enumerate(rows):
+        tangent_rows(points[i], points, others[j], P)
         try:
             eq = ConvexHull(P).equations
         except QhullError:
             continue  # flat neighbourhood (e.g. a 1-DOF joint): no interior
         # Inside: normal·v + offset ≤ 0; the origin's distance to each facet plane is −offset.
-        rad[i] = max(0.0, float((-eq[:, 3]).min()))
+        rad[j] = max(0.0, float((-eq[:, 3]).min()))
     return rad
 
 
