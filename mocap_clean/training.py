@@ -169,6 +169,19 @@ def _fit(task: JointTask) -> tuple[str, Any, float]:
     return task.name, rm, time.perf_counter() - t0
 
 
+def _fit_one_thread(task: JointTask) -> tuple[str, Any, float]:
+    """:func:`_fit` with one numba thread in this worker thread: the pool's threads are the
+    parallelism, and two parallel kernels of two threads each on two cores only slow both."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)  # thread-local in numba: the other workers keep their own count
+    try:
+        return _fit(task)
+    finally:
+        numba.set_num_threads(before)
+
+
 def warm_kernels(maps: Sequence[Any]) -> None:
     """Run the test and the correction of one map of each method on a few rotations near it and
     far from it, unless numba's on-disk cache holds their kernels already: a fresh install
@@ -246,14 +259,16 @@ def run_tasks(
                 progress(done, total, task.name)
             yield out
         return
+    fit = _fit
     if pool == "process":
         executor: cf.Executor = process_pool(n_jobs)  # one thread per training process
     else:
         executor = cf.ThreadPoolExecutor(max_workers=n_jobs)
+        fit = _fit_one_thread
     try:
         # Largest jobs first so the pool does not end on one long joint.
         order = sorted(tasks, key=lambda t: -len(t.patterns) * (t.floor_rad == 0.0))
-        futures = {executor.submit(_fit, t): t.name for t in order}
+        futures = {executor.submit(fit, t): t.name for t in order}
         for done, fut in enumerate(cf.as_completed(futures), 1):
             out = fut.result()
             if progress is not None:

@@ -203,6 +203,12 @@ def atan_ratio_rows(t: np.ndarray) -> np.ndarray:
     return out
 
 
+@nb.njit(**_JIT)
+def cutoff2(lam: float, inv_den: float, eps: float) -> float:
+    """:func:`_cutoff2` callable from Python (the same bits)."""
+    return _cutoff2(lam, inv_den, eps)
+
+
 @nb.njit(inline="always", **_JIT)
 def _cutoff2(lam: float, inv_den: float, eps: float) -> float:
     """Squared distance beyond which ``lam·exp(−d²·inv_den) < eps`` (−1: nothing is updated)."""
@@ -399,3 +405,95 @@ def som_epoch(
             w2a[i] = n2 if keep else w2
             w3a[i] = n3 if keep else w3
     return out
+
+
+@nb.njit(**_JIT)
+def _near_pass(positions, bounds, cull2, d2max, starts, out):  # pragma: no cover - compiled
+    """Count (``out`` empty) or list (``out`` sized by the count) the nodes each position ``c``
+    updates at cutoff ``d2max``, with :func:`_update_run`'s arithmetic for the chord."""
+    n_blocks = bounds.shape[0] - 1
+    n_nodes = positions.shape[1]
+    fill = out.shape[0] > 0
+    t = 0
+    for c in range(n_nodes):
+        starts[c] = t
+        p0 = positions[0, c]
+        p1 = positions[1, c]
+        p2 = positions[2, c]
+        p3 = positions[3, c]
+        for b in range(n_blocks):
+            if cull2[b, c] > d2max:
+                continue
+            for i in range(bounds[b], bounds[b + 1]):
+                pd = abs(
+                    p0 * positions[0, i] + p1 * positions[1, i]
+                    + p2 * positions[2, i] + p3 * positions[3, i]
+                )  # fmt: skip
+                d2 = 2.0 - 2.0 * pd
+                d2 = d2 if d2 > 0.0 else 0.0
+                if d2 <= d2max:
+                    if fill:
+                        out[t] = i
+                    t += 1
+    starts[n_nodes] = t
+    return t
+
+
+@nb.njit(**_JIT)
+def near_lists(positions, bounds, cull2, d2max):  # pragma: no cover - compiled
+    """The nodes each position updates in a :func:`rigid_epoch` of cutoff ``d2max``
+    (:func:`cutoff2`): ``nodes[starts[c]:starts[c + 1]]`` for winner ``c`` (block order)."""
+    n_nodes = positions.shape[1]
+    starts = np.empty(n_nodes + 1, dtype=np.int64)
+    total = _near_pass(positions, bounds, cull2, d2max, starts, np.empty(0, dtype=np.int64))
+    nodes = np.empty(total, dtype=np.int64)
+    _near_pass(positions, bounds, cull2, d2max, starts, nodes)
+    return starts, nodes
+
+
+@nb.njit(**_JIT)
+def rigid_epoch_lists(
+    weights: np.ndarray,
+    positions: np.ndarray,
+    starts: np.ndarray,
+    nodes: np.ndarray,
+    patterns: np.ndarray,
+    winners: np.ndarray,
+    lam: float,
+    inv_den: float,
+) -> int:
+    """:func:`rigid_epoch` when each winner updates few nodes (a narrow neighbourhood, late
+    epochs): only the nodes of :func:`near_lists` are visited, with the same arithmetic, so the
+    weights are the same bits; the block kernel would run its whole block for each pattern.
+
+    Returns the number of node updates applied.
+    """
+    cnt = 0
+    for j in range(patterns.shape[0]):
+        cw = winners[j]
+        x0 = patterns[j, 0]
+        x1 = patterns[j, 1]
+        x2 = patterns[j, 2]
+        x3 = patterns[j, 3]
+        p0 = positions[0, cw]
+        p1 = positions[1, cw]
+        p2 = positions[2, cw]
+        p3 = positions[3, cw]
+        for t in range(starts[cw], starts[cw + 1]):
+            i = nodes[t]
+            pd = abs(
+                p0 * positions[0, i] + p1 * positions[1, i]
+                + p2 * positions[2, i] + p3 * positions[3, i]
+            )  # fmt: skip
+            d2 = 2.0 - 2.0 * pd
+            d2 = d2 if d2 > 0.0 else 0.0
+            a = lam * _exp_neg(-d2 * inv_den)
+            n0, n1, n2, n3 = _slerp_step(
+                weights[0, i], weights[1, i], weights[2, i], weights[3, i], x0, x1, x2, x3, a
+            )
+            weights[0, i] = n0
+            weights[1, i] = n1
+            weights[2, i] = n2
+            weights[3, i] = n3
+        cnt += starts[cw + 1] - starts[cw]
+    return cnt

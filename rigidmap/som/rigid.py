@@ -29,6 +29,13 @@ __all__ = ["RigidMap", "default_estimator"]
 
 Array = NDArray[np.float64]
 
+#: An epoch runs on per-winner node lists when they hold at most this share of the nodes the block
+#: kernel would visit (whole blocks that pass its cull): its vector loop is several times cheaper
+#: per node, but visits whole blocks. Lists are not built when the block kernel visits more than
+#: this many blocks per winner on average (a wide neighbourhood).
+_LIST_SHARE = 0.25
+_LIST_MAX_BLOCKS = 16
+
 #: Prefix of the :class:`rigidmap.boundary.LocalBoundary` arrays inside a composed map's ``.npz``.
 _BOUNDARY_PREFIX = "boundary_"
 
@@ -300,15 +307,26 @@ class RigidMap(QuaternionMap):
         def run_epoch(order: NDArray[np.int64], lam: float, width: float) -> None:
             nonlocal t_kernel, c_kernel
             t0, c0 = time.perf_counter(), time.process_time()
-            # Hand blocks to threads one at a time: with a static split, on a busy machine one
-            # thread waits for the other at the end of every epoch.
-            chunk = numba.set_parallel_chunksize(1)
-            self.n_updates_ += int(
-                kernels.rigid_epoch(
-                    w_t, pos_t, bounds, cull2, x[order], winners[order], lam, width, self.truncation
+            d2max = kernels.cutoff2(lam, width, self.truncation)
+            lists = self._near_lists(pos_t, bounds, cull2, d2max)
+            if lists is not None:
+                # A narrow neighbourhood: visit the few nodes each winner moves, not its blocks.
+                self.n_updates_ += int(
+                    kernels.rigid_epoch_lists(
+                        w_t, pos_t, *lists, x[order], winners[order], lam, width
+                    )
                 )
-            )
-            numba.set_parallel_chunksize(chunk)
+            else:
+                # Hand blocks to threads one at a time: with a static split, on a busy machine
+                # one thread waits for the other at the end of every epoch.
+                chunk = numba.set_parallel_chunksize(1)
+                self.n_updates_ += int(
+                    kernels.rigid_epoch(
+                        w_t, pos_t, bounds, cull2, x[order], winners[order], lam, width,
+                        self.truncation,
+                    )
+                )  # fmt: skip
+                numba.set_parallel_chunksize(chunk)
             t_kernel += time.perf_counter() - t0
             c_kernel += time.process_time() - c0
 
@@ -332,6 +350,22 @@ class RigidMap(QuaternionMap):
             "total": total,
         }
         return self
+
+    @staticmethod
+    def _near_lists(
+        pos_t: Array, bounds: NDArray[np.int64], cull2: NDArray[np.float32], d2max: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+        """:func:`kernels.near_lists` when visiting them beats the block kernel, else None."""
+        n_nodes = pos_t.shape[1]
+        if d2max < 0.0:
+            return None  # nothing moves: the block kernel skips every block at once
+        # Nodes the block kernel visits per winner (whole blocks that pass the cull), summed.
+        sizes = np.diff(bounds)
+        visits = int(sizes @ np.count_nonzero(cull2 <= np.float64(d2max), axis=1))
+        if visits > _LIST_MAX_BLOCKS * n_nodes * int(sizes.max()):
+            return None
+        starts, nodes = kernels.near_lists(pos_t, bounds, cull2, d2max)
+        return (starts, nodes) if nodes.size <= _LIST_SHARE * visits else None
 
     def _blocks(self, positions: Array, x: Array) -> tuple[Any, ...]:
         """The epoch kernel's fixed inputs: node blocks, their culling bounds, the winners.

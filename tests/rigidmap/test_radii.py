@@ -75,7 +75,7 @@ def test_known_radius_of_a_cube_and_an_octahedron():
     octa = np.concatenate([np.eye(3), -np.eye(3)])
     assert compiled_radius(octa) == pytest.approx(1.0 / np.sqrt(3.0), abs=1e-15)
     # Shifted so that the origin is outside: no interior ball.
-    assert compiled_radius(octa + [2.0, 0.0, 0.0]) == 0.0
+    assert compiled_radius(octa + np.array([2.0, 0.0, 0.0])) == 0.0
 
 
 def test_flat_and_duplicate_points():

@@ -106,3 +106,48 @@ def test_errors() -> None:
         QuaternionSOM().fit(np.ones((3, 5)))
     with pytest.raises(ValueError, match="rows"):
         QuaternionSOM(rows=0)
+
+
+@pytest.mark.parametrize("n_nodes", [200, 1500])
+def test_rigid_epochs_on_node_lists_give_the_block_kernels_bits(monkeypatch, n_nodes) -> None:
+    """Late epochs visit per-winner node lists instead of blocks: the same weights, bit for bit."""
+    from rigidmap.som import rigid
+
+    lim = limits.SwingCone((0.0, 0.0, 1.0), 70.0, twist_deg=(-20.0, 20.0))
+    x = limits.sample_virtual_limb(2000, lim, "valid", seed=5).quaternions
+    used: list[str] = []
+    real_lists, real_blocks = kernels.rigid_epoch_lists, kernels.rigid_epoch
+
+    def lists(*a):
+        used.append("lists")
+        return real_lists(*a)
+
+    def blocks(*a):
+        used.append("blocks")
+        return real_blocks(*a)
+
+    monkeypatch.setattr(kernels, "rigid_epoch_lists", lists)
+    monkeypatch.setattr(kernels, "rigid_epoch", blocks)
+    fast = RigidMap(n_nodes=n_nodes, max_epochs=25, seed=3).fit(x)
+    assert "lists" in used and "blocks" in used
+    monkeypatch.setattr(rigid, "_LIST_SHARE", -1.0)  # never the lists
+    used.clear()
+    ref = RigidMap(n_nodes=n_nodes, max_epochs=25, seed=3).fit(x)
+    assert set(used) == {"blocks"}
+    assert np.array_equal(fast.weights_, ref.weights_)
+    assert fast.n_updates_ == ref.n_updates_
+    for key in ref.history_:
+        assert np.array_equal(fast.history_[key], ref.history_[key])
+
+
+def test_usage_winners_match_brute_force(train: np.ndarray) -> None:
+    from rigidmap.neighbours import kernels as nearest
+
+    rng = np.random.default_rng(2)
+    m = RigidMap(n_nodes=300, seed=0).fit(train)
+    for spread in (0.02, 0.3, 2.0):  # bunched to spread-out weights
+        w = quat.normalize(m.pole_ + spread * rng.normal(size=(400, 4)))
+        idx, d = m._usage(w, train)
+        bi, bd = nearest.nearest_by_dot(np.ascontiguousarray(w.T), train)
+        assert np.array_equal(idx, bi)
+        np.testing.assert_array_equal(d, bd)
