@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from rigidmap import quaternion as quat
+from rigidmap.boundary._leaveout import leave_out_neighbours
 from rigidmap.boundary._radii import interior_radii_rows
 from rigidmap.boundary.hull import hull_distances, tangent_rows
 from rigidmap.boundary.pools import Exemplars
@@ -172,12 +173,48 @@ def _leave_out_distances(
             "pass smaller blocks (`groups`/`times`) or more training data."
         )
     fetch = min(n, k + block_max)
-    idx, _ = ex.index.query(e[cal], k=fetch)
-    idx = idx.reshape(n_cal, fetch)
-    kept = _first_kept(idx, ~_in_block(blocks, idx, cal), k)
+    kept, _ = _nearest_outside(ex.index, np.arange(n), e[cal], cal, blocks, k, fetch)
     d = hull_distances(e[cal], e, kept, np.empty((n_cal, 3)))
     nearest = quat.angle(e[cal], e[kept[:, 0]])
     return _LeaveOut(d, nearest, cal, kept, block_max)
+
+
+def _nearest_outside(
+    index: NearestIndex,
+    ids: IntArray,
+    queries: Array,
+    rows: IntArray,
+    blocks: Blocks,
+    k: int,
+    fetch: int,
+    need: int = 1,
+) -> tuple[IntArray, BoolArray]:
+    """The first ``k`` points outside the block of pattern ``rows[j]`` among the ``fetch`` nearest
+    points of ``index`` (patterns ``ids``) to ``queries[j]``, nearest first, and whether at least
+    ``need`` of those ``fetch`` lie outside it (``need ≤ k``; ``fetch`` is all the points or at
+    least ``k`` plus the largest block).
+
+    One compiled scan a query (:func:`rigidmap.boundary._leaveout.leave_out_neighbours`: the
+    tree's neighbours and order, without fetching the block); the tree query is kept for a row
+    whose ``fetch``-th neighbour is a right angle away, where it treats ``±p`` specially.
+    """
+    pts = index.points
+    q = quat.as_unit_rows(queries, "queries")  # as the tree query normalises them
+    ids = np.asarray(ids, dtype=np.intp)
+    kept, outside, near = leave_out_neighbours(
+        pts, q, ids, rows, blocks.codes, blocks.times, blocks.half, blocks.timed, k
+    )
+    kept = kept.astype(np.intp)
+    enough = outside >= need
+    # Rows whose fetch-th neighbour is a right angle away or more: the tree query's own rule.
+    redo = np.flatnonzero(near < fetch)
+    if redo.size:
+        idx, _ = index.query(q[redo], k=fetch)
+        idx = idx.reshape(redo.size, fetch)
+        keep = ~_in_block(blocks, ids[idx], rows[redo])
+        kept[redo] = _first_kept(idx, keep, k)
+        enough[redo] = keep.sum(axis=1) >= need
+    return kept, enough
 
 
 def _in_block(blocks: Blocks, idx: IntArray, rows: IntArray) -> BoolArray:
@@ -200,14 +237,10 @@ def _surface_leave_out(ex: Exemplars, blocks: Blocks, held: _LeaveOut) -> Array:
         return out
     ci = held.rows[rows]
     fetch = min(len(shell.index), m + held.block_max)
-    sidx, _ = shell.index.query(ex.points[ci], k=fetch)
-    sidx = sidx.reshape(ci.size, fetch)
-    own = _in_block(blocks, shell.ids[sidx], ci)
-    enough = (~own).sum(axis=1) >= 6
-    rows, ci, sidx, own = rows[enough], ci[enough], sidx[enough], own[enough]
+    patch, enough = _nearest_outside(shell.index, shell.ids, ex.points[ci], ci, blocks, m, fetch, 6)
+    rows, ci, patch = rows[enough], ci[enough], np.ascontiguousarray(patch[enough])
     if rows.size == 0:
         return out
-    patch = _first_kept(sidx, ~own, m)
     out[rows] = surface_rows(ex, ex.points[ci], patch, held.kept[rows])
     return out
 

@@ -10,7 +10,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from rigidmap import limits
 from rigidmap import quaternion as quat
-from rigidmap.boundary import _radii, calibration
+from rigidmap.boundary import _leaveout, _radii, calibration
 from rigidmap.boundary.hull import tangent_rows
 from rigidmap.neighbours import NearestIndex
 
@@ -126,3 +126,80 @@ def test_one_dof_samples_have_no_interior():
     pts = np.stack([np.cos(angles / 2), np.sin(angles / 2), 0 * angles, 0 * angles], axis=1)
     index = NearestIndex(pts)
     assert (calibration.interior_radii(pts, index, 16) == 0.0).all()
+
+
+# ------------------------------------------------------------------ leave-out neighbours
+
+
+def _tree_outside(index, ids, queries, rows, blocks, k, fetch):
+    """The reference: ``fetch`` nearest by the tree, the block dropped, the first ``k`` kept."""
+    idx, _ = index.query(queries, k=fetch)
+    idx = idx.reshape(len(rows), fetch)
+    keep = ~calibration._in_block(blocks, ids[idx], rows)
+    return calibration._first_kept(idx, keep, k), keep.sum(axis=1)
+
+
+@pytest.mark.parametrize(
+    ("spread", "groups", "timed", "n"),
+    [
+        (30.0, None, False, 900),
+        (30.0, 3, True, 900),
+        (60.0, 2, False, 900),
+        (170.0, 2, True, 900),
+        # Few points spread wide: the farthest neighbours are a right angle away (the tree's rule)
+        (170.0, None, False, 120),
+        (170.0, 2, True, 120),
+        (360.0, 2, False, 60),  # uniformly random rotations
+    ],
+)
+def test_leave_out_neighbours_match_the_tree(spread, groups, timed, n):
+    rng = np.random.default_rng(int(spread) + (groups or 0) + n)
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    half = np.radians(rng.uniform(0.0, spread, size=n))[:, None] / 2.0
+    pts = np.concatenate([np.cos(half), np.sin(half) * axis], axis=1)
+    if spread == 360.0:
+        pts = quat.random(n, seed=rng)
+    pts[n // 2 : n // 2 + 10] = pts[n // 2 - 10 : n // 2]  # duplicated frames
+    pts = quat.align_hemisphere(pts, quat.mean(pts))
+    codes = None if groups is None else rng.integers(0, groups, size=n)
+    times = np.arange(n) / 120.0 if timed else None
+    blocks = calibration.leave_out_blocks(n, codes, times, 0.5, 0.5)
+    index = NearestIndex(pts)
+    rows = np.sort(rng.choice(n, size=min(n, 300), replace=False))
+    block_max = 60 if timed else int(np.bincount(blocks.codes).max())
+    k = 24
+    fetch = min(n, k + block_max)
+    kept, enough = calibration._nearest_outside(
+        index, np.arange(n), pts[rows], rows, blocks, k, fetch, 6
+    )
+    want, outside = _tree_outside(index, np.arange(n), pts[rows], rows, blocks, k, fetch)
+    # Duplicated points tie; either copy gives the same hull, so compare the points.
+    np.testing.assert_array_equal(index.points[kept], index.points[want])
+    np.testing.assert_array_equal(enough, outside >= 6)
+    # A subset of the points, as the boundary shell is.
+    sub = np.flatnonzero(rng.random(n) < 0.4)
+    sindex = NearestIndex(pts[sub])
+    fetch = min(sub.size, k + block_max)
+    kept, enough = calibration._nearest_outside(sindex, sub, pts[rows], rows, blocks, k, fetch, 6)
+    want, outside = _tree_outside(sindex, sub, pts[rows], rows, blocks, k, fetch)
+    np.testing.assert_array_equal(sindex.points[kept], sindex.points[want])
+    np.testing.assert_array_equal(enough, outside >= 6)
+
+
+def test_leave_out_rows_a_right_angle_away_use_the_tree():
+    # Four mutually orthogonal quaternions: the farthest neighbour of each is at chord √2, where
+    # the tree query switches to its own rule; the scan hands those rows back to it.
+    rng = np.random.default_rng(11)
+    pts = np.concatenate([np.eye(4), quat.normalize(np.eye(4)[0] + 0.1 * rng.normal(size=(6, 4)))])
+    n = len(pts)
+    blocks = calibration.leave_out_blocks(n, None, None, 0.5, 0.5)
+    index = NearestIndex(pts)
+    rows = np.arange(n)
+    kept, _ = calibration._nearest_outside(index, rows, pts, rows, blocks, 3, n)
+    want, _ = _tree_outside(index, rows, pts, rows, blocks, 3, n)
+    np.testing.assert_array_equal(index.points[kept], index.points[want])
+    _, _, near = _leaveout.leave_out_neighbours(
+        index.points, pts, rows, rows, blocks.codes, blocks.times, blocks.half, False, 3
+    )
+    assert (near[:4] < n).all()
