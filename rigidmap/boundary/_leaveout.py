@@ -24,6 +24,23 @@ _JIT = {"cache": True, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
+def _chords2(p0a, p1a, p2a, p3a, x0, x1, x2, x3, out):  # pragma: no cover - compiled
+    """``out[i]`` = the smaller of ``Σ (x − p_i)²`` and ``Σ (x + p_i)²`` (cKDTree's sums)."""
+    for i in range(p0a.shape[0]):
+        e0 = x0 - p0a[i]
+        e1 = x1 - p1a[i]
+        e2 = x2 - p2a[i]
+        e3 = x3 - p3a[i]
+        a = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+        f0 = x0 + p0a[i]
+        f1 = x1 + p1a[i]
+        f2 = x2 + p2a[i]
+        f3 = x3 + p3a[i]
+        b = f0 * f0 + f1 * f1 + f2 * f2 + f3 * f3
+        out[i] = a if a <= b else b
+
+
+@nb.njit(**_JIT)
 def leave_out_neighbours(
     points, queries, ids, rows, codes, times, half, timed, k
 ):  # pragma: no cover - compiled
@@ -49,7 +66,7 @@ def leave_out_neighbours(
     -------
     (kept, count, near) : ndarray of int64, shapes (m, k), (m,) and (m,)
         Indices into ``points``, nearest first (a row with fewer than ``k`` points outside its
-        block repeats its last one), the number of points outside each query's block, and the
+        block repeats its last one), how many it found (``k`` unless fewer lie outside), and the
         number of points (block or not) at a chord below ``√2 − 1e-12`` (the tree query's limit
         for a row whose neighbours are all of one sign, see :class:`NearestIndex`).
     """
@@ -59,55 +76,42 @@ def leave_out_neighbours(
     count = np.zeros(m, dtype=np.int64)
     near = np.zeros(m, dtype=np.int64)
     limit = math.sqrt(2.0) - 1e-12
+    lo2 = limit * limit * (1.0 - 1e-9)
+    hi2 = limit * limit * (1.0 + 1e-9)
     best = np.empty(k)
     arg = np.empty(k, dtype=np.int64)
     d2 = np.empty(n_points)
+    # Component-major 1-D arrays: LLVM vectorises the distance loop over them, not over 2-D rows.
+    p0a = np.ascontiguousarray(points[:, 0])
+    p1a = np.ascontiguousarray(points[:, 1])
+    p2a = np.ascontiguousarray(points[:, 2])
+    p3a = np.ascontiguousarray(points[:, 3])
     for j in range(m):
-        x0 = queries[j, 0]
-        x1 = queries[j, 1]
-        x2 = queries[j, 2]
-        x3 = queries[j, 3]
-        for i in range(n_points):
-            e0 = x0 - points[i, 0]
-            e1 = x1 - points[i, 1]
-            e2 = x2 - points[i, 2]
-            e3 = x3 - points[i, 3]
-            a = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
-            f0 = x0 + points[i, 0]
-            f1 = x1 + points[i, 1]
-            f2 = x2 + points[i, 2]
-            f3 = x3 + points[i, 3]
-            b = f0 * f0 + f1 * f1 + f2 * f2 + f3 * f3
-            d2[i] = a if a <= b else b
+        _chords2(p0a, p1a, p2a, p3a, queries[j, 0], queries[j, 1], queries[j, 2], queries[j, 3], d2)
         n_near = 0
         for i in range(n_points):
-            n_near += 1 if math.sqrt(d2[i]) < limit else 0
+            # sqrt(d²) < limit as the tree tests it; the root only near the limit.
+            di = d2[i]
+            n_near += 1 if di < lo2 or (di < hi2 and math.sqrt(di) < limit) else 0
         near[j] = n_near
         r = rows[j]
         cr = codes[r]
         tr = times[r]
         hr = half[r]
         filled = 0
-        outside = 0
         worst = np.inf
         for i in range(n_points):
             di = d2[i]
-            if filled == k and not di < worst:
-                # Not among the k nearest: only its block membership is counted.
-                p = ids[i]
-                if codes[p] != cr or (timed and not abs(times[p] - tr) <= hr):
-                    outside += 1
-                continue
+            if not di < worst:
+                continue  # not among the k nearest so far
             p = ids[i]
             if codes[p] == cr and (not timed or abs(times[p] - tr) <= hr):
                 continue  # in the block
-            outside += 1
             # Insert after every entry at a distance ≤ di (ties keep index order).
             pos = filled if filled < k else k - 1
             while pos > 0 and best[pos - 1] > di:
-                if pos < k:
-                    best[pos] = best[pos - 1]
-                    arg[pos] = arg[pos - 1]
+                best[pos] = best[pos - 1]
+                arg[pos] = arg[pos - 1]
                 pos -= 1
             best[pos] = di
             arg[pos] = i
@@ -115,7 +119,7 @@ def leave_out_neighbours(
                 filled += 1
             if filled == k:
                 worst = best[k - 1]
-        count[j] = outside
+        count[j] = filled
         for c in range(filled):
             kept[j, c] = arg[c]
         for c in range(filled, k):

@@ -201,11 +201,11 @@ def _nearest_outside(
     pts = index.points
     q = quat.as_unit_rows(queries, "queries")  # as the tree query normalises them
     ids = np.asarray(ids, dtype=np.intp)
-    kept, outside, near = leave_out_neighbours(
+    kept, found, near = leave_out_neighbours(
         pts, q, ids, rows, blocks.codes, blocks.times, blocks.half, blocks.timed, k
     )
     kept = kept.astype(np.intp)
-    enough = outside >= need
+    enough = found >= need  # need ≤ k: found is k or every point outside the block
     # Rows whose fetch-th neighbour is a right angle away or more: the tree query's own rule.
     redo = np.flatnonzero(near < fetch)
     if redo.size:
