@@ -305,15 +305,18 @@ class QuaternionMap:
     def _usage(self, weights: Array, patterns: Array) -> tuple[NDArray[np.int64], Array]:
         """Usage winners (nearest weight, sign-aware) and their chord distances, during training.
 
-        Exact, by the principal-frame k-d tree of :func:`rigidmap.neighbours.kernels.exact_tree`
-        on ``±weights`` (its bounds adapt to bunched weights, the early epochs with a wide
-        neighbourhood, where a plain KD-tree degrades). The chord ``√Σ(x − p)²`` is the formula
-        of the brute-force scan and of a cKDTree, so the history is the same bits as theirs.
+        Both searches are exact. A KD-tree is fast while the weights are spread out, but slow
+        when they are bunched together (the early epochs with a wide neighbourhood), where a
+        brute-force scan (numba, cost independent of the arrangement) is used instead.
         """
-        n = weights.shape[0]
-        tree = nearest.exact_tree(np.concatenate([weights, -weights]))
-        idx, d = nearest.tree_nearest(patterns, *tree)
-        return idx % n, d
+        pole = self.pole_
+        spread_w = np.mean(quat.chord(weights, quat.normalize(np.mean(weights, axis=0))))
+        spread_x = np.mean(quat.chord(patterns, pole))
+        if spread_w < 0.5 * spread_x:
+            return nearest.nearest_by_dot(np.ascontiguousarray(weights.T), patterns)
+        tree = cKDTree(np.concatenate([weights, -weights]))
+        d, idx = tree.query(patterns, k=1, workers=1)
+        return idx % weights.shape[0], d
 
     def _check_schedule(
         self,

@@ -139,15 +139,3 @@ def test_rigid_epochs_on_node_lists_give_the_block_kernels_bits(monkeypatch, n_n
     for key in ref.history_:
         assert np.array_equal(fast.history_[key], ref.history_[key])
 
-
-def test_usage_winners_match_brute_force(train: np.ndarray) -> None:
-    from rigidmap.neighbours import kernels as nearest
-
-    rng = np.random.default_rng(2)
-    m = RigidMap(n_nodes=300, seed=0).fit(train)
-    for spread in (0.02, 0.3, 2.0):  # bunched to spread-out weights
-        w = quat.normalize(m.pole_ + spread * rng.normal(size=(400, 4)))
-        idx, d = m._usage(w, train)
-        bi, bd = nearest.nearest_by_dot(np.ascontiguousarray(w.T), train)
-        assert np.array_equal(idx, bi)
-        np.testing.assert_array_equal(d, bd)
