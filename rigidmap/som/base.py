@@ -313,10 +313,14 @@ class QuaternionMap:
         spread_w = np.mean(quat.chord(weights, quat.normalize(np.mean(weights, axis=0))))
         spread_x = np.mean(quat.chord(patterns, pole))
         if spread_w < 0.5 * spread_x:
-            return nearest.nearest_by_dot(np.ascontiguousarray(weights.T), patterns)
+            return self._usage_scan(weights, patterns)
         tree = cKDTree(np.concatenate([weights, -weights]))
         d, idx = tree.query(patterns, k=1, workers=1)
         return idx % weights.shape[0], d
+
+    def _usage_scan(self, weights: Array, patterns: Array) -> tuple[NDArray[np.int64], Array]:
+        """The brute-force branch of :meth:`_usage` (a subclass may prune it, same result)."""
+        return nearest.nearest_by_dot(np.ascontiguousarray(weights.T), patterns)
 
     def _check_schedule(
         self,

@@ -497,3 +497,54 @@ def rigid_epoch_lists(
             weights[3, i] = n3
         cnt += starts[cw + 1] - starts[cw]
     return cnt
+
+
+@nb.njit(error_model="numpy", cache=True)
+def usage_by_blocks(
+    weights_t: np.ndarray,
+    bounds: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    patterns: np.ndarray,
+    start: np.ndarray,
+) -> tuple:  # pragma: no cover - compiled
+    """The usage winners of :func:`rigidmap.neighbours.kernels.nearest_by_dot`, the same bits,
+    without scanning every node: blocks of nodes whose weights all lie too far are skipped.
+
+    The dot ``|w·x|`` and the chord are computed with that function's arithmetic (no fast-math)
+    and among equal dots the lowest node wins, as its ``argmax``. A block ``b`` (nodes
+    ``bounds[b]:bounds[b + 1]``, any grouping) is skipped when the chord lower bound
+    ``d(x, centres[b]) − radii[b]`` (``radii[b]`` ≥ the largest chord of a member to the
+    centre, antipodal-aware: a metric) proves every member's dot below the best so far, with a
+    margin far above the bound's rounding. ``start[j]`` seeds pattern ``j``'s best (e.g. its
+    winner of the previous epoch); any seed gives the same result.
+    """
+    n = patterns.shape[0]
+    n_blocks = bounds.shape[0] - 1
+    idx = np.empty(n, dtype=np.int64)
+    chord = np.empty(n)
+    w0a, w1a, w2a, w3a = weights_t[0], weights_t[1], weights_t[2], weights_t[3]
+    for j in range(n):
+        x0, x1, x2, x3 = patterns[j, 0], patterns[j, 1], patterns[j, 2], patterns[j, 3]
+        arg = start[j]
+        best = abs(w0a[arg] * x0 + w1a[arg] * x1 + w2a[arg] * x2 + w3a[arg] * x3)
+        for b in range(n_blocks):
+            c = abs(
+                centres[b, 0] * x0 + centres[b, 1] * x1 + centres[b, 2] * x2 + centres[b, 3] * x3
+            )
+            dc = 2.0 - 2.0 * c
+            dc = np.sqrt(dc) if dc > 0.0 else 0.0
+            gap = dc - radii[b]
+            if gap > 0.0 and 1.0 - 0.5 * gap * gap + 1e-9 < best:
+                continue  # every member's dot is below the best
+            for i in range(bounds[b], bounds[b + 1]):
+                d = abs(w0a[i] * x0 + w1a[i] * x1 + w2a[i] * x2 + w3a[i] * x3)
+                if d > best or (d == best and i < arg):
+                    best = d
+                    arg = i
+        idx[j] = arg
+        w0, w1, w2, w3 = w0a[arg], w1a[arg], w2a[arg], w3a[arg]
+        sg = 1.0 if w0 * x0 + w1 * x1 + w2 * x2 + w3 * x3 >= 0.0 else -1.0
+        e0, e1, e2, e3 = x0 - sg * w0, x1 - sg * w1, x2 - sg * w2, x3 - sg * w3
+        chord[j] = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3)
+    return idx, chord

@@ -331,7 +331,12 @@ class RigidMap(QuaternionMap):
             c_kernel += time.process_time() - c0
 
         t_setup = time.perf_counter() - t_start
-        self._train_epochs(x, w_t, usage, rng, run_epoch)
+        # From here the usage searches see the weights in block order: prune by those blocks.
+        self._scan_blocks = (bounds, usage)
+        try:
+            self._train_epochs(x, w_t, usage, rng, run_epoch)
+        finally:
+            self.__dict__.pop("_scan_blocks", None)
         inv = np.argsort(perm)
         self.positions_ = positions
         self.weights_ = np.ascontiguousarray(quat.align_hemisphere(w_t.T[inv], self.pole_))
@@ -350,6 +355,25 @@ class RigidMap(QuaternionMap):
             "total": total,
         }
         return self
+
+    def _usage_scan(self, weights: Array, patterns: Array) -> tuple[NDArray[np.int64], Array]:
+        """:meth:`QuaternionMap._usage_scan` during :meth:`fit`, by blocks of nodes: the same
+        winners and chords (:func:`kernels.usage_by_blocks`), seeded by the previous ones."""
+        blocks = self.__dict__.get("_scan_blocks")
+        if blocks is None or len(blocks[1]) != len(patterns):
+            return super()._usage_scan(weights, patterns)
+        bounds, start = blocks
+        starts = bounds[:-1]
+        of = np.repeat(np.arange(starts.size), np.diff(bounds))
+        aligned = quat.align_hemisphere(weights, weights[starts][of])
+        centres = np.add.reduceat(aligned, starts, axis=0)
+        centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+        radii = np.maximum.reduceat(quat.chord(weights, centres[of]), starts) + 1e-7
+        idx, d = kernels.usage_by_blocks(
+            np.ascontiguousarray(weights.T), bounds, centres, radii, patterns, start
+        )
+        self._scan_blocks = (bounds, idx)
+        return idx, d
 
     @staticmethod
     def _near_lists(

@@ -139,3 +139,25 @@ def test_rigid_epochs_on_node_lists_give_the_block_kernels_bits(monkeypatch, n_n
     for key in ref.history_:
         assert np.array_equal(fast.history_[key], ref.history_[key])
 
+
+
+@pytest.mark.parametrize("spread", [0.0, 1e-9, 0.02, 0.5])
+def test_usage_by_blocks_matches_the_brute_force_scan(train: np.ndarray, spread: float) -> None:
+    """Pruned by blocks, the usage winners and chords are the scan's bits, ties included."""
+    from rigidmap.neighbours import kernels as nearest
+
+    rng = np.random.default_rng(4)
+    n_nodes = 700
+    w = quat.normalize(train[0] + spread * rng.normal(size=(n_nodes, 4)))
+    w[100:200] = w[0]  # exact duplicates: ties go to the lowest node
+    bounds = np.arange(0, n_nodes + 1, 64)
+    bounds[-1] = n_nodes
+    of = np.repeat(np.arange(bounds.size - 1), np.diff(bounds))
+    centres = np.add.reduceat(quat.align_hemisphere(w, w[bounds[:-1]][of]), bounds[:-1], axis=0)
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    radii = np.maximum.reduceat(quat.chord(w, centres[of]), bounds[:-1]) + 1e-7
+    start = rng.integers(0, n_nodes, size=len(train))
+    got = kernels.usage_by_blocks(np.ascontiguousarray(w.T), bounds, centres, radii, train, start)
+    want = nearest.nearest_by_dot(np.ascontiguousarray(w.T), train)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
