@@ -17,6 +17,8 @@ compiles) its kernels. Run from the project root::
     python benchmarks/bench_training.py --nodes 1000 --epochs 10   # smaller maps
     python benchmarks/bench_training.py --trees /tmp/before,. --frames 5550 --joints 0 \\
         --method local --pools auto --runs 3
+    PYTHONPATH=/tmp/before python benchmarks/bench_training.py --stages --frames 5550 \\
+        --method local --stage-joints LeftArm,LeftLeg,Spine       # CPU per stage, that tree
 """
 
 from __future__ import annotations
@@ -57,6 +59,57 @@ def _train_once(motion, joints, method, pool, map_params) -> tuple[float, float]
 def _joints(motion, n: int) -> list[str]:
     names = [j for j, p in zip(motion.joint_names, motion.parents, strict=True) if p >= 0]
     return names if n <= 0 else names[:n]
+
+
+#: (module, attribute, label) of the stages ``--stages`` times; absent ones (older trees) skipped.
+STAGES = (
+    ("rigidmap.som.kernels", "rigid_epoch", "map epochs, block kernel"),
+    ("rigidmap.som.kernels", "rigid_epoch_lists", "map epochs, node lists"),
+    ("rigidmap.som.base", "QuaternionMap._usage", "usage winners"),
+    ("rigidmap.boundary.estimator", "interior_radii", "interior radii"),
+    ("rigidmap.boundary.estimator", "calibrate", "leave-out calibration"),
+    ("rigidmap.som.rigid", "RigidMap.fit", "whole fit"),
+)
+
+
+def _stages(args: argparse.Namespace, map_params: dict) -> int:
+    """CPU seconds per joint of each stage of :data:`STAGES`, one numba thread, serial."""
+    import functools
+    import importlib
+
+    import numba
+
+    numba.set_num_threads(1)
+    spent: dict[str, float] = {}
+    for module, attr, label in STAGES:
+        owner: object = importlib.import_module(module)
+        *path, name = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        if not hasattr(owner, name):
+            continue
+        func = getattr(owner, name)
+
+        def timed(*a, _f=func, _label=label, **k):
+            c0 = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.process_time() - c0
+
+        setattr(owner, name, functools.wraps(func)(timed))
+    motion = _motion(args.frames)
+    joints = _joints(motion, args.joints)
+    if args.stage_joints:
+        joints = args.stage_joints.split(",")
+    _train_once(motion, joints[:1], args.method, "serial", map_params)  # kernels loaded
+    spent.clear()
+    _train_once(motion, joints, args.method, "serial", map_params)
+    print(f"CPU seconds per joint, mean of {', '.join(joints)} (one numba thread):")
+    for _, _, label in STAGES:
+        if label in spent:
+            print(f"  {label:28s} {spent[label] / len(joints):6.2f}")
+    return 0
 
 
 def _child(args: argparse.Namespace, map_params: dict) -> int:
@@ -119,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--epochs", type=int, default=None, help="most epochs (tool default)")
     parser.add_argument("--frames", type=int, default=None, help="resample the take to N frames")
     parser.add_argument("--trees", default=None, help="comma-separated checkouts to compare")
+    parser.add_argument("--stages", action="store_true", help="CPU per stage (this tree)")
+    parser.add_argument("--stage-joints", default=None, help="joints --stages trains")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     size = {"n_nodes": args.nodes, "max_epochs": args.epochs}
@@ -126,11 +181,14 @@ def main(argv: list[str] | None = None) -> int:
     if not SOURCE.exists():
         print(f"{SOURCE} not found: the benchmark needs ../shared/data", file=sys.stderr)
         return 2
-    if args.child:
-        return _child(args, map_params)
     if args.trees:
         return _compare_trees(args)
-    sys.path.insert(0, str(ROOT))
+    if not os.environ.get("PYTHONPATH"):
+        sys.path.insert(0, str(ROOT))  # else the checkout PYTHONPATH names
+    if args.child:
+        return _child(args, map_params)
+    if args.stages:
+        return _stages(args, map_params)
     motion = _motion(args.frames)
     joints = _joints(motion, args.joints)
     print(
