@@ -203,6 +203,12 @@ def atan_ratio_rows(t: np.ndarray) -> np.ndarray:
     return out
 
 
+@nb.njit(**_JIT)
+def cutoff2(lam: float, inv_den: float, eps: float) -> float:
+    """:func:`_cutoff2` callable from Python (the same bits)."""
+    return _cutoff2(lam, inv_den, eps)
+
+
 @nb.njit(inline="always", **_JIT)
 def _cutoff2(lam: float, inv_den: float, eps: float) -> float:
     """Squared distance beyond which ``lam·exp(−d²·inv_den) < eps`` (−1: nothing is updated)."""
@@ -399,3 +405,146 @@ def som_epoch(
             w2a[i] = n2 if keep else w2
             w3a[i] = n3 if keep else w3
     return out
+
+
+@nb.njit(**_JIT)
+def _near_pass(positions, bounds, cull2, d2max, starts, out):  # pragma: no cover - compiled
+    """Count (``out`` empty) or list (``out`` sized by the count) the nodes each position ``c``
+    updates at cutoff ``d2max``, with :func:`_update_run`'s arithmetic for the chord."""
+    n_blocks = bounds.shape[0] - 1
+    n_nodes = positions.shape[1]
+    fill = out.shape[0] > 0
+    t = 0
+    for c in range(n_nodes):
+        starts[c] = t
+        p0 = positions[0, c]
+        p1 = positions[1, c]
+        p2 = positions[2, c]
+        p3 = positions[3, c]
+        for b in range(n_blocks):
+            if cull2[b, c] > d2max:
+                continue
+            for i in range(bounds[b], bounds[b + 1]):
+                pd = abs(
+                    p0 * positions[0, i] + p1 * positions[1, i]
+                    + p2 * positions[2, i] + p3 * positions[3, i]
+                )  # fmt: skip
+                d2 = 2.0 - 2.0 * pd
+                d2 = d2 if d2 > 0.0 else 0.0
+                if d2 <= d2max:
+                    if fill:
+                        out[t] = i
+                    t += 1
+    starts[n_nodes] = t
+    return t
+
+
+@nb.njit(**_JIT)
+def near_lists(positions, bounds, cull2, d2max):  # pragma: no cover - compiled
+    """The nodes each position updates in a :func:`rigid_epoch` of cutoff ``d2max``
+    (:func:`cutoff2`): ``nodes[starts[c]:starts[c + 1]]`` for winner ``c`` (block order)."""
+    n_nodes = positions.shape[1]
+    starts = np.empty(n_nodes + 1, dtype=np.int64)
+    total = _near_pass(positions, bounds, cull2, d2max, starts, np.empty(0, dtype=np.int64))
+    nodes = np.empty(total, dtype=np.int64)
+    _near_pass(positions, bounds, cull2, d2max, starts, nodes)
+    return starts, nodes
+
+
+@nb.njit(**_JIT)
+def rigid_epoch_lists(
+    weights: np.ndarray,
+    positions: np.ndarray,
+    starts: np.ndarray,
+    nodes: np.ndarray,
+    patterns: np.ndarray,
+    winners: np.ndarray,
+    lam: float,
+    inv_den: float,
+) -> int:
+    """:func:`rigid_epoch` when each winner updates few nodes (a narrow neighbourhood, late
+    epochs): only the nodes of :func:`near_lists` are visited, with the same arithmetic, so the
+    weights are the same bits; the block kernel would run its whole block for each pattern.
+
+    Returns the number of node updates applied.
+    """
+    cnt = 0
+    for j in range(patterns.shape[0]):
+        cw = winners[j]
+        x0 = patterns[j, 0]
+        x1 = patterns[j, 1]
+        x2 = patterns[j, 2]
+        x3 = patterns[j, 3]
+        p0 = positions[0, cw]
+        p1 = positions[1, cw]
+        p2 = positions[2, cw]
+        p3 = positions[3, cw]
+        for t in range(starts[cw], starts[cw + 1]):
+            i = nodes[t]
+            pd = abs(
+                p0 * positions[0, i] + p1 * positions[1, i]
+                + p2 * positions[2, i] + p3 * positions[3, i]
+            )  # fmt: skip
+            d2 = 2.0 - 2.0 * pd
+            d2 = d2 if d2 > 0.0 else 0.0
+            a = lam * _exp_neg(-d2 * inv_den)
+            n0, n1, n2, n3 = _slerp_step(
+                weights[0, i], weights[1, i], weights[2, i], weights[3, i], x0, x1, x2, x3, a
+            )
+            weights[0, i] = n0
+            weights[1, i] = n1
+            weights[2, i] = n2
+            weights[3, i] = n3
+        cnt += starts[cw + 1] - starts[cw]
+    return cnt
+
+
+@nb.njit(error_model="numpy", cache=True)
+def usage_by_blocks(
+    weights_t: np.ndarray,
+    bounds: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    patterns: np.ndarray,
+    start: np.ndarray,
+) -> tuple:  # pragma: no cover - compiled
+    """The usage winners of :func:`rigidmap.neighbours.kernels.nearest_by_dot`, the same bits,
+    without scanning every node: blocks of nodes whose weights all lie too far are skipped.
+
+    The dot ``|w·x|`` and the chord are computed with that function's arithmetic (no fast-math)
+    and among equal dots the lowest node wins, as its ``argmax``. A block ``b`` (nodes
+    ``bounds[b]:bounds[b + 1]``, any grouping) is skipped when the chord lower bound
+    ``d(x, centres[b]) − radii[b]`` (``radii[b]`` ≥ the largest chord of a member to the
+    centre, antipodal-aware: a metric) proves every member's dot below the best so far, with a
+    margin far above the bound's rounding. ``start[j]`` seeds pattern ``j``'s best (e.g. its
+    winner of the previous epoch); any seed gives the same result.
+    """
+    n = patterns.shape[0]
+    n_blocks = bounds.shape[0] - 1
+    idx = np.empty(n, dtype=np.int64)
+    chord = np.empty(n)
+    w0a, w1a, w2a, w3a = weights_t[0], weights_t[1], weights_t[2], weights_t[3]
+    for j in range(n):
+        x0, x1, x2, x3 = patterns[j, 0], patterns[j, 1], patterns[j, 2], patterns[j, 3]
+        arg = start[j]
+        best = abs(w0a[arg] * x0 + w1a[arg] * x1 + w2a[arg] * x2 + w3a[arg] * x3)
+        for b in range(n_blocks):
+            c = abs(
+                centres[b, 0] * x0 + centres[b, 1] * x1 + centres[b, 2] * x2 + centres[b, 3] * x3
+            )
+            dc = 2.0 - 2.0 * c
+            dc = np.sqrt(dc) if dc > 0.0 else 0.0
+            gap = dc - radii[b]
+            if gap > 0.0 and 1.0 - 0.5 * gap * gap + 1e-9 < best:
+                continue  # every member's dot is below the best
+            for i in range(bounds[b], bounds[b + 1]):
+                d = abs(w0a[i] * x0 + w1a[i] * x1 + w2a[i] * x2 + w3a[i] * x3)
+                if d > best or (d == best and i < arg):
+                    best = d
+                    arg = i
+        idx[j] = arg
+        w0, w1, w2, w3 = w0a[arg], w1a[arg], w2a[arg], w3a[arg]
+        sg = 1.0 if w0 * x0 + w1 * x1 + w2 * x2 + w3 * x3 >= 0.0 else -1.0
+        e0, e1, e2, e3 = x0 - sg * w0, x1 - sg * w1, x2 - sg * w2, x3 - sg * w3
+        chord[j] = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3)
+    return idx, chord

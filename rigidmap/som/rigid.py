@@ -29,6 +29,13 @@ __all__ = ["RigidMap", "default_estimator"]
 
 Array = NDArray[np.float64]
 
+#: An epoch runs on per-winner node lists when they hold at most this share of the nodes the block
+#: kernel would visit (whole blocks that pass its cull): its vector loop is several times cheaper
+#: per node, but visits whole blocks. Lists are not built when the block kernel visits more than
+#: this many blocks per winner on average (a wide neighbourhood).
+_LIST_SHARE = 0.25
+_LIST_MAX_BLOCKS = 16
+
 #: Prefix of the :class:`rigidmap.boundary.LocalBoundary` arrays inside a composed map's ``.npz``.
 _BOUNDARY_PREFIX = "boundary_"
 
@@ -300,20 +307,36 @@ class RigidMap(QuaternionMap):
         def run_epoch(order: NDArray[np.int64], lam: float, width: float) -> None:
             nonlocal t_kernel, c_kernel
             t0, c0 = time.perf_counter(), time.process_time()
-            # Hand blocks to threads one at a time: with a static split, on a busy machine one
-            # thread waits for the other at the end of every epoch.
-            chunk = numba.set_parallel_chunksize(1)
-            self.n_updates_ += int(
-                kernels.rigid_epoch(
-                    w_t, pos_t, bounds, cull2, x[order], winners[order], lam, width, self.truncation
+            d2max = kernels.cutoff2(lam, width, self.truncation)
+            lists = self._near_lists(pos_t, bounds, cull2, d2max)
+            if lists is not None:
+                # A narrow neighbourhood: visit the few nodes each winner moves, not its blocks.
+                self.n_updates_ += int(
+                    kernels.rigid_epoch_lists(
+                        w_t, pos_t, *lists, x[order], winners[order], lam, width
+                    )
                 )
-            )
-            numba.set_parallel_chunksize(chunk)
+            else:
+                # Hand blocks to threads one at a time: with a static split, on a busy machine
+                # one thread waits for the other at the end of every epoch.
+                chunk = numba.set_parallel_chunksize(1)
+                self.n_updates_ += int(
+                    kernels.rigid_epoch(
+                        w_t, pos_t, bounds, cull2, x[order], winners[order], lam, width,
+                        self.truncation,
+                    )
+                )  # fmt: skip
+                numba.set_parallel_chunksize(chunk)
             t_kernel += time.perf_counter() - t0
             c_kernel += time.process_time() - c0
 
         t_setup = time.perf_counter() - t_start
-        self._train_epochs(x, w_t, usage, rng, run_epoch)
+        # From here the usage searches see the weights in block order: prune by those blocks.
+        self._scan_blocks = (bounds, usage)
+        try:
+            self._train_epochs(x, w_t, usage, rng, run_epoch)
+        finally:
+            self.__dict__.pop("_scan_blocks", None)
         inv = np.argsort(perm)
         self.positions_ = positions
         self.weights_ = np.ascontiguousarray(quat.align_hemisphere(w_t.T[inv], self.pole_))
@@ -332,6 +355,41 @@ class RigidMap(QuaternionMap):
             "total": total,
         }
         return self
+
+    def _usage_scan(self, weights: Array, patterns: Array) -> tuple[NDArray[np.int64], Array]:
+        """:meth:`QuaternionMap._usage_scan` during :meth:`fit`, by blocks of nodes: the same
+        winners and chords (:func:`kernels.usage_by_blocks`), seeded by the previous ones."""
+        blocks = self.__dict__.get("_scan_blocks")
+        if blocks is None or len(blocks[1]) != len(patterns):
+            return super()._usage_scan(weights, patterns)
+        bounds, start = blocks
+        starts = bounds[:-1]
+        of = np.repeat(np.arange(starts.size), np.diff(bounds))
+        aligned = quat.align_hemisphere(weights, weights[starts][of])
+        centres = np.add.reduceat(aligned, starts, axis=0)
+        centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+        radii = np.maximum.reduceat(quat.chord(weights, centres[of]), starts) + 1e-7
+        idx, d = kernels.usage_by_blocks(
+            np.ascontiguousarray(weights.T), bounds, centres, radii, patterns, start
+        )
+        self._scan_blocks = (bounds, idx)
+        return idx, d
+
+    @staticmethod
+    def _near_lists(
+        pos_t: Array, bounds: NDArray[np.int64], cull2: NDArray[np.float32], d2max: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+        """:func:`kernels.near_lists` when visiting them beats the block kernel, else None."""
+        n_nodes = pos_t.shape[1]
+        if d2max < 0.0:
+            return None  # nothing moves: the block kernel skips every block at once
+        # Nodes the block kernel visits per winner (whole blocks that pass the cull), summed.
+        sizes = np.diff(bounds)
+        visits = int(sizes @ np.count_nonzero(cull2 <= np.float64(d2max), axis=1))
+        if visits > _LIST_MAX_BLOCKS * n_nodes * int(sizes.max()):
+            return None
+        starts, nodes = kernels.near_lists(pos_t, bounds, cull2, d2max)
+        return (starts, nodes) if nodes.size <= _LIST_SHARE * visits else None
 
     def _blocks(self, positions: Array, x: Array) -> tuple[Any, ...]:
         """The epoch kernel's fixed inputs: node blocks, their culling bounds, the winners.
