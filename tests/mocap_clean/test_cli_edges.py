@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import FIXTURES, ROOT
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
@@ -514,12 +514,15 @@ def test_pipeline_with_an_unwritable_clean_folder_does_not_train(
     a=st.floats(0, 6, allow_nan=False),
     length=st.floats(0.001, 6, allow_nan=False),
 )
+@example(n=10, rate=24.0, a=1e-10, length=1.0)  # starts just after frame 0: frame 0 is outside
 def test_time_range_holds_exactly_the_frames_in_it(n: int, rate: float, a: float, length: float):
-    """Frame i is in ``--time a:b`` when a <= i / rate < b (half-open), up to rounding at 1e-9."""
+    """Frame i is in ``--time a:b`` when a <= i / rate < b (half-open), a frame time within
+    1e-9 of a frame of an end counting as at that end."""
     motion = dataclasses.replace(_TAKE_MOTION.select_frames(slice(0, n)), frame_time=1.0 / rate)
     b = a + length
     t = np.arange(n) / rate
-    inside = np.flatnonzero((t >= a - 1e-9 * (1 + a)) & (t < b - 1e-9 * (1 + b)))
+    tol = 1e-9 / rate
+    inside = np.flatnonzero((t >= a - tol) & (t < b - tol))
     r = FrameRange(a, b, "seconds")
     if not inside.size:
         with pytest.raises(MocapError, match="holds no frame"):
