@@ -11,6 +11,11 @@ arc from the input toward a target that passes the test (:mod:`rigidmap.boundary
    inside the surface test's boundary, landed on the full test; the stage-2 landing is kept where
    it passes and is nearer.
 
+Inputs farther from their landing than the landing's boundary patch is wide are landed by
+distances instead (:func:`far_landing`): a normal fitted on a patch of radius ``w`` and carried to
+an input at distance ``D > w`` moves the foot by ``D/w`` times the patch's own error, while the
+nearest boundary exemplars to the input are found by a minimum over positions.
+
 Quaternions are ``(n, 4)``, scalar first; angles are radians.
 """
 
@@ -25,7 +30,16 @@ from rigidmap.boundary.region import Region
 from rigidmap.boundary.search import arc_search, margin_search
 from rigidmap.boundary.surface import plane_target
 
-__all__ = ["hull_target", "iterate_feet", "land", "land_on_surface", "refine_landing"]
+__all__ = [
+    "far_landing",
+    "far_rows",
+    "hull_target",
+    "iterate_feet",
+    "land",
+    "land_on_surface",
+    "refine_landing",
+    "soft_nearest_shell",
+]
 
 Array = NDArray[np.float64]
 
@@ -46,11 +60,80 @@ def land(
     b, steps, _ = arc_search(region, x, b, halvings, pool)
     if rounds > 0:
         b, steps = refine_landing(region, x, b, quat.angle(x, b), steps, rounds, halvings, pool)
+    far = far_rows(region, x, b)
+    if far.size:
+        b, steps, far = far_landing(region, x, b, steps, halvings, far)
     if region.surface_epsilon is not None:
-        # The inputs' distances are known (with the surface test on they do not depend on the
-        # tolerance).
-        b, steps = land_on_surface(region, x, b, steps, max(rounds, 1), halvings, d_x)
+        # Stage 3 refines by fitted normals, which the far rows' landing replaces. The inputs'
+        # distances are known (with the surface test on they do not depend on the tolerance).
+        near = np.setdiff1d(np.arange(x.shape[0]), far, assume_unique=True)
+        if near.size:
+            b, steps = b.copy(), steps.copy()
+            b[near], steps[near] = land_on_surface(
+                region, x[near], b[near], steps[near], max(rounds, 1), halvings, d_x[near]
+            )
     return b, steps
+
+
+def far_rows(region: Region, x: Array, b: Array) -> NDArray[np.intp]:
+    """Rows whose input ``x`` is farther from its landing ``b`` than the radius of the boundary
+    patch around ``b`` (the angle to its :meth:`Exemplars.patch_size`-th nearest shell exemplar):
+    beyond it a fitted normal is extrapolated past the data it was fitted to."""
+    shell = region.exemplars.shell()
+    m = region.exemplars.patch_size()
+    if b.shape[0] == 0 or m < 1:
+        return np.zeros(0, dtype=np.intp)
+    _, ang = shell.index.query(b, k=m)
+    width = np.asarray(ang).reshape(b.shape[0], m)[:, -1]
+    return np.flatnonzero(quat.angle(x, b) > width)
+
+
+def soft_nearest_shell(region: Region, x: Array) -> Array:
+    """For each input (n, 4) the mean of its :meth:`Exemplars.patch_size` nearest boundary-shell
+    exemplars weighted by ``exp(−(d − d_min)/ε)``, ``d`` their angles to the input.
+
+    From a far input many boundary points lie at almost the same distance, so the single nearest
+    exemplar is decided by the shell's depth noise; exemplars nearer than the nearest one plus
+    about ``ε`` (the test's own resolution) are averaged, farther ones fade out. Shape (n, 4).
+    """
+    shell = region.exemplars.shell()
+    m = region.exemplars.patch_size()
+    n = x.shape[0]
+    idx, ang = shell.index.query(x, k=m)
+    idx = np.asarray(idx).reshape(n, m)
+    ang = np.asarray(ang).reshape(n, m)
+    w = np.exp(-(ang - ang[:, :1]) / max(region.epsilon, 1e-12))
+    pts = shell.points[idx]
+    sign = np.where(np.einsum("nki,ni->nk", pts, pts[:, 0]) < 0.0, -1.0, 1.0)
+    mean = np.einsum("nk,nki->ni", w * sign, pts)
+    return mean / np.linalg.norm(mean, axis=1, keepdims=True)
+
+
+def far_landing(
+    region: Region,
+    x: Array,
+    b: Array,
+    steps: NDArray[np.int64],
+    halvings: int,
+    rows: NDArray[np.intp],
+) -> tuple[Array, NDArray[np.int64], NDArray[np.intp]]:
+    """Land the far rows ``rows`` of ``x`` on the test's boundary on the arc toward
+    :func:`soft_nearest_shell` (where that passes the landing test; the other rows keep ``b``):
+    the pooled search of the hull test, or with the surface test on the full test's.
+    Returns the landings (n, 4), the steps spent (n,) and the rows landed so."""
+    tgt = soft_nearest_shell(region, x[rows])
+    ok = region.passes_landing(tgt)
+    rows, tgt = rows[ok], tgt[ok]
+    if rows.size == 0:
+        return b, steps, rows
+    if region.surface_epsilon is None:
+        new, n_steps, _ = arc_search(region, x[rows], tgt, halvings)
+    else:  # the pooled search knows the hull test only
+        new, n_steps = margin_search(region, x[rows], tgt, halvings + 2)
+    b, steps = b.copy(), steps.copy()
+    b[rows] = new
+    steps[rows] += n_steps
+    return b, steps, rows
 
 
 def hull_target(region: Region, x: Array) -> Array:
