@@ -654,3 +654,43 @@ def test_pools_built_on_demand_equal_pools_built_at_once(cone):
     ref_valid, ref_dist = lb.test(test.quaternions)
     np.testing.assert_array_equal(valid, ref_valid)
     np.testing.assert_array_equal(dist, ref_dist)
+
+
+@pytest.fixture(scope="module")
+def cone30():
+    """A small cone: most invalid inputs lie far from it (mean ~85°)."""
+    lim = limits.SwingCone(AXIS, 30.0)
+    train = limits.sample_virtual_limb(6000, lim, "valid", seed=21).quaternions
+    test = limits.sample_virtual_limb(3000, lim, "mixed", seed=22)
+    return lim, test, LocalBoundary(seed=0).fit(train)
+
+
+def test_far_inputs_land_near_the_ideal_on_a_small_cone(cone30):
+    # Far from a small region a normal fitted on one boundary patch, carried to the input, moves
+    # the landing by distance × its tilt; the far landing picks the boundary by distances.
+    lim, test, lb = cone30
+    x = test.quaternions[~test.valid]
+    region = lb._region()
+    first = landing.hull_target(region, x)
+    far = landing.far_rows(region, x, first)
+    assert far.size > 0.3 * x.shape[0]
+    res = lb.correct(x)
+    assert res.resolved.all() and lb.is_valid(res.quaternions).all()
+    err = np.degrees(quat.angle(res.quaternions, lim.project(x)))
+    dist = np.degrees(lim.distance(x))
+    assert err.mean() < 3.0
+    assert err[dist > 80.0].mean() < 4.0  # was 8.8° with the normals alone
+
+
+def test_soft_nearest_shell_is_a_unit_rotation_near_the_nearest_shell_exemplar(cone30):
+    _, test, lb = cone30
+    region = lb._region()
+    x = test.quaternions[~test.valid][:200]
+    t = landing.soft_nearest_shell(region, x)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1.0, atol=1e-12)
+    shell = region.exemplars.shell()
+    _, d1 = shell.index.query(x, k=1)
+    # The weights fall off with the distance past the nearest: the mean is no farther from the
+    # input than the nearest shell exemplar plus a few ε, and passes the test (inside the shell).
+    assert np.all(quat.angle(x, t) <= np.asarray(d1).ravel() + 4.0 * lb.epsilon_)
+    assert np.mean(lb.is_valid(t)) > 0.95
