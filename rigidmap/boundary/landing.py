@@ -90,7 +90,8 @@ def far_rows(region: Region, x: Array, b: Array) -> NDArray[np.intp]:
 
 def soft_nearest_shell(region: Region, x: Array) -> Array:
     """For each input (n, 4) the mean of its :meth:`Exemplars.patch_size` nearest boundary-shell
-    exemplars weighted by ``exp(−(d − d_min)/ε)``, ``d`` their angles to the input.
+    exemplars weighted by ``exp(−(d − d_min)/(T·ε))``, ``d`` their angles to the input, ``T``
+    :attr:`BoundaryTuning.far_temperature`.
 
     From a far input many boundary points lie at almost the same distance, so the single nearest
     exemplar is decided by the shell's depth noise; exemplars nearer than the nearest one plus
@@ -102,7 +103,8 @@ def soft_nearest_shell(region: Region, x: Array) -> Array:
     idx, ang = shell.index.query(x, k=m)
     idx = np.asarray(idx).reshape(n, m)
     ang = np.asarray(ang).reshape(n, m)
-    w = np.exp(-(ang - ang[:, :1]) / max(region.epsilon, 1e-12))
+    scale = max(region.tuning.far_temperature * region.epsilon, 1e-12)
+    w = np.exp(-(ang - ang[:, :1]) / scale)
     pts = shell.points[idx]
     sign = np.where(np.einsum("nki,ni->nk", pts, pts[:, 0]) < 0.0, -1.0, 1.0)
     mean = np.einsum("nk,nki->ni", w * sign, pts)

@@ -63,3 +63,6 @@ class BoundaryTuning:
     refine_stop: float = 1e-3
     # A refined correction is kept when at most this much (relative) farther from the input.
     refine_slack: float = 0.1
+    # Far inputs: boundary-shell exemplars nearer than the nearest + this many ε are averaged
+    # (1: distances that differ by less than the test's own tolerance are not told apart).
+    far_temperature: float = 1.0
