@@ -34,7 +34,11 @@ shape of the valid data itself:
   where that fails: an exemplar always passes). Stage 2 refines where on the boundary the output
   lands: the input's foot on a quadric fitted to the boundary-shell exemplars around the landing
   becomes the next landing, until the fitted normal points at the input (the first-order
-  condition of the nearest boundary point). Stage 3 (with the surface test) lands on the surface
+  condition of the nearest boundary point). An input farther from that landing than the
+  landing's boundary patch is wide is landed instead toward the mean of its nearest
+  boundary-shell exemplars, weighted by how little farther than the nearest they are (a normal
+  carried past its patch moves the landing by the distance times its tilt; a minimum over
+  positions does not). Stage 3 (with the surface test, the other rows) lands on the surface
   test's boundary; the stage-2 landing is kept where it passes and is nearer.
 
 The knobs beyond the estimator's parameters are one value, :class:`BoundaryTuning`; the figures
