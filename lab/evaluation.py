@@ -24,6 +24,8 @@ mixed test set (10,000 inputs, half valid, uniform, independent draw) and score 
   (degrees; negative: a smaller correction than the ideal's);
 * ``outside_inv`` — mean distance of the outputs to the true region (degrees; 0 when inside);
 * ``fit_s`` and ``correct_s`` — wall times (seconds).
+* ``err_{lo}_{hi}`` — ``err_inv`` of the invalid inputs ``lo``–``hi``° from the region (bins 0, 5,
+  15, 40, 80, 180; ``--by-distance`` prints them under each row).
 
 Each figure is the median over ``--seeds`` seeds (training and test sets redrawn per seed); the
 ``min`` / ``max`` columns beside ``acc``, ``untouched`` and ``err_inv`` are the worst seed's.
@@ -139,6 +141,14 @@ def score(
     out = res.quaternions[inv]
     excess = np.degrees(quat.angle(x[inv], out) - quat.angle(x[inv], ideal[inv]))
     outside = np.degrees(quat.angle(out, ideal_correction(limit, out)))
+    # The mean error by the input's distance to the region: far inputs are landed differently.
+    far = np.degrees(quat.angle(x[inv], ideal[inv]))
+    by_distance = {
+        f"err_{lo:g}_{hi:g}": float(err[inv][(far >= lo) & (far < hi)].mean())
+        if np.any((far >= lo) & (far < hi))
+        else float("nan")
+        for lo, hi in DISTANCE_BINS
+    }
     return {
         "acc": 100.0 * float(np.mean(np.asarray(res.valid) == truth)),
         "untouched": 100.0 * float(np.mean(same[truth])),
@@ -148,8 +158,12 @@ def score(
         "outside_inv": float(outside.mean()),
         "resolved": 100.0 * float(np.mean(res.resolved)),
         "correct_s": t1 - t0,
+        **by_distance,
     }
 
+
+#: Bins of the invalid inputs' distance to the region (degrees) for ``err_{lo}_{hi}``.
+DISTANCE_BINS = ((0, 5), (5, 15), (15, 40), (40, 80), (80, 180))
 
 #: Worst case over the seeds, beside the median: the smallest (acc, untouched), the largest
 #: (err_inv).
@@ -157,7 +171,13 @@ WORST = {"acc_min": ("acc", min), "untouched_min": ("untouched", min), "err_max"
 
 
 def run_synthetic(
-    sizes: list[int], seeds: int, methods: list[str], region_names: list[str], **kw: Any
+    sizes: list[int],
+    seeds: int,
+    methods: list[str],
+    region_names: list[str],
+    *,
+    by_distance: bool = False,
+    **kw: Any,
 ) -> list[dict[str, Any]]:
     """Train, correct and score every region × size × seed × method (see the module docstring).
 
@@ -165,6 +185,7 @@ def run_synthetic(
     training set, :func:`train_sample`; default uniform). Training seeds ``1000 + s``, test seeds
     ``2000 + s`` for ``s < seeds``. One row per region × size × method: the median over the
     seeds of every score and, as ``acc_min``, ``untouched_min``, ``err_max``, the worst seed's.
+    ``by_distance``: also print the median ``err_{lo}_{hi}`` (:data:`DISTANCE_BINS`) per row.
     """
     rows: list[dict[str, Any]] = []
     factories = make_methods(methods, **kw)
@@ -194,6 +215,12 @@ def run_synthetic(
                 row = {"region": rname, "n": n, "method": mname, "seeds": seeds, **med, **worst}
                 rows.append(row)
                 print(_fmt(row), flush=True)
+                if by_distance:
+                    bins = "  ".join(
+                        f"{lo:g}-{hi:g}: {row[f'err_{lo:g}_{hi:g}']:.2f}"
+                        for lo, hi in DISTANCE_BINS
+                    )
+                    print(f"  err_inv ° by distance to the region (°): {bins}", flush=True)
     return rows
 
 
@@ -709,6 +736,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument(
+        "--by-distance", action="store_true",
+        help="--synthetic: also print err_inv by the input's distance to the region (0-5-15-40-80-180°)",
+    )  # fmt: skip
+    ap.add_argument(
         "--local", "--default", dest="local", type=json.loads, default={}, metavar="JSON",
         help='--synthetic/--sweep: LocalBoundary arguments of the local method, e.g. \'{"surface": false}\'',
     )  # fmt: skip
@@ -740,7 +771,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"# synthetic: {N_TEST} mixed test inputs (half valid), median of {seeds} seed(s)")
         print(HEADER)
         rows = run_synthetic(
-            sizes, seeds, args.methods.split(","), region_names(args.regions), **args.local
+            sizes,
+            seeds,
+            args.methods.split(","),
+            region_names(args.regions),
+            by_distance=args.by_distance,
+            **args.local,
         )
         if args.json:
             args.json.write_text(json.dumps(rows, indent=1))
