@@ -5,6 +5,10 @@ The digests were made by :func:`digest` below on the tree before that change (ru
 real take), a take cleaned with it, and the sha256 of the cleaned rotations, of the report's
 validity, correction and distance columns, and of the maps' validity and correction of
 take-like queries.
+
+Re-recorded when far inputs began to be landed toward their nearest boundary-shell exemplars
+(:func:`rigidmap.boundary.landing.far_landing`): the cleaned takes are unchanged bit for bit; the
+maps' corrections of the take-like queries moved (3,240 of 7,699 rows, median 1.4°).
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ from tests.conftest import shared_file
 ROOT = Path(__file__).resolve().parents[2]
 
 PINNED = {
-    "fixtures": "a1b8b2a026713f7a66a78340afcf1adcb2cb7143715ddbd33104cbbb72eafcc8",
-    "cmu": "5e6a918507155e1a3991beb1d8080a2ed0810b2ce6c4365826321d8f61375bbb",
+    "fixtures": "56f9764a3a8368da124b162f3ba9fa9fbf399f15850392aec92b7fb6d04fd5a6",
+    "cmu": "fe309b76ecf4fd7a42b06aab2a1085359fbea2f82e1f11ffdec1eb1737e027d8",
 }
 
 
