@@ -32,7 +32,13 @@ from lab import glitches
 from lab.evaluation import REAL_MAP
 from mocap_clean import ModelSet, read_motion
 from mocap_clean.cleanup import clean_stretches
-from mocap_clean.selftrain import SelfTraining, fold_stretches, fold_training_takes, self_train
+from mocap_clean.selftrain import (
+    LEAVE_OUT,
+    SelfTraining,
+    fold_stretches,
+    fold_training_takes,
+    self_train,
+)
 from mocap_clean.workers import process_pool
 from rigidmap import quaternion as quat
 
@@ -63,9 +69,15 @@ FOLDERS = {
     "opensim_halves": Folder(("tables/opensim_subject02_running_ik.mot",), parts=2),
 }
 KINDS = tuple(glitches.KINDS)
-#: Glitches of the captures themselves, per folder: joint → (first, last) frame of the take
+#: Glitches of the captures themselves, per folder: joint → (first, last) frame runs of the take
 #: (docs/accuracy.md, "Glitches in the captures themselves"); neither clean cells nor corrupted.
-CAPTURE_GLITCHES = {"theia_alone": {"l_larm": (110, 121), "l_uarm": (200, 214)}}
+#: Each is a run whose jump back undoes its jump out (the motion under one constant offset):
+#: l_larm 215–310 jumps out 53° and back 58° in one frame, the two offsets 6.4° apart (the
+#: upper arm's roll turning 38° and 47° in a frame), and every model marks it, one trained on
+#: the whole untouched take too.
+CAPTURE_GLITCHES = {
+    "theia_alone": {"l_larm": ((110, 121), (215, 310)), "l_uarm": ((200, 214),)},
+}
 
 
 def takes(name: str, root: Path = SHARED) -> list[Any]:
@@ -106,8 +118,8 @@ def _grade(clean_takes, bad, results, left_alone, known=None) -> dict[str, Any]:
         present = m.valid[:, cols].copy()
         if i == 0 and known:
             for k, name in enumerate(dict.fromkeys(res.frames["joint"])):
-                if name in known:
-                    present[known[name][0] : known[name][1] + 1, k] = False
+                for first, last in known.get(name, ()):
+                    present[first : last + 1, k] = False
         hit = bad[i].mask[:, cols] & present if bad[i] is not None else np.zeros_like(present)
         src = bad[i].motion if bad[i] is not None else m
         flag_hit.append(flagged[hit])
@@ -151,7 +163,10 @@ def run_folder(
         ModelSet.train(fold_training_takes(good, none, stretches, f), **options)
         for f in range(n_folds)
     ]
-    base = {"folder": name, "takes": len(good), "folds": n_folds}
+    base = {
+        "folder": name, "takes": len(good), "folds": n_folds,
+        "leave_out": settings.leave_out, "block_s": settings.block_s,
+    }  # fmt: skip
     curated_s = time.perf_counter() - t0
     left_alone = {len(good) - 1} if len(good) >= 3 else set()
     roots = not dict(spec.options).get("exclude_root", True)
@@ -211,6 +226,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk", type=int, default=5, help="seeds per task (the pool's unit)")
     ap.add_argument("--data", type=Path, default=SHARED)
+    ap.add_argument(
+        "--leave-out", default=SelfTraining.leave_out, choices=LEAVE_OUT,
+        help="what the tracks alone leave out of training (SelfTraining.leave_out)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--block-s", type=float, default=SelfTraining.block_s or 0.0,
+        help="a lone take's interleaved fold blocks, seconds; 0: one stretch per fold",
+    )  # fmt: skip
     ap.add_argument("--json", type=Path)
     ap.add_argument(
         "--summarise", type=Path, metavar="JSON", help="print the table of an earlier --json run"
@@ -223,11 +246,10 @@ def main(argv: list[str] | None = None) -> int:
     # Tasks of ``chunk`` seeds, each folder's first chunk before any second one.
     chunks = [range(a, min(a + args.chunk, args.seeds)) for a in range(0, args.seeds, args.chunk)]
     tasks = [(n, c) for c in chunks for n in names]
+    settings = SelfTraining(leave_out=args.leave_out, block_s=args.block_s or None)
     rows: list[dict[str, Any]] = []
     with process_pool(args.workers) as pool:
-        futures = {
-            pool.submit(run_folder, n, c, SelfTraining(), args.data): (n, c) for n, c in tasks
-        }
+        futures = {pool.submit(run_folder, n, c, settings, args.data): (n, c) for n, c in tasks}
         for fut in as_completed(futures):
             n, c = futures[fut]
             rows += fut.result()

@@ -66,6 +66,7 @@ from .workers import single_thread_env
 __all__ = [
     "ENGINES",
     "BatchResult",
+    "check_blocked",
     "clean_batch",
     "clean_file_task",
     "config_hash",
@@ -171,6 +172,32 @@ def _check_outputs(files: Sequence[InputFile], outputs: Sequence[Path], reports:
                 hit = inodes.get((st.st_dev, st.st_ino))
         if hit is not None:
             check_not_input(out, [hit.path])
+
+
+def check_blocked(files: Sequence[InputFile], out_dir: Path, overwrite: bool) -> None:
+    """What :func:`clean_batch` would refuse for a run whose models are all new, checked
+    before they are trained (:func:`mocap_clean.selftrain.self_clean`): an output folder that
+    cannot be written, an output that is an input, an earlier clean's outputs and reports (new
+    models are another configuration) or an existing output no earlier run wrote, without
+    ``overwrite``.
+
+    Raises
+    ------
+    MocapError
+        As :func:`clean_batch` does for the same outputs.
+    """
+    check_writable_folder(out_dir)
+    outputs = [out_dir / f.relative for f in files]
+    _check_outputs(files, outputs, [out_dir / name for name in REPORT_FILES.values()])
+    if overwrite:
+        return
+    previous = _read_previous(out_dir)
+    _other_configuration(previous, set(), out_dir, overwrite)
+    for out in outputs:
+        if out.exists():  # no earlier run wrote it: there is no earlier manifest
+            raise MocapError(
+                "output exists; pass --overwrite (overwrite=True) to replace it", file=out
+            )
 
 
 def clean_batch(

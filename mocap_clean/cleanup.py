@@ -381,7 +381,13 @@ def clean_stretches(
         raise ValueError(f"stretches {bounds} do not cover frames 0..{motion.n_frames} once")
     if len(order) == 1:
         return clean(motion, order[0][0], **options)  # type: ignore[arg-type]
-    results = [clean(motion, models, **options) for models, _, _ in order]  # type: ignore[arg-type]
+    # One clean per model set: a take's interleaved stretches share their fold's models.
+    done: dict[int, CleanResult] = {}
+    results = []
+    for models, _, _ in order:
+        if id(models) not in done:
+            done[id(models)] = clean(motion, models, **options)  # type: ignore[arg-type]
+        results.append(done[id(models)])
     n_j = len(results[0].frames) // max(motion.n_frames, 1)
     joints = {tuple(r.frames["joint"].iloc[:n_j]) for r in results}
     if len(joints) != 1:

@@ -535,8 +535,9 @@ def _self_clean(inputs: list[Path], out: Path, options: dict[str, Any], quiet: b
         say(f"dry run: would self-train and clean {len(done.planned_files)} files into {out}")
         raise typer.Exit(0)
     for label, info in done.trained.items():
+        how = "reused, self-trained earlier" if info.get("reused") else "self-trained"
         say(
-            f"{label}: self-trained on {info['takes']} takes, {info['folds']} folds, "
+            f"{label}: {how} on {info['takes']} takes, {info['folds']} folds, "
             f"{info['rounds']} round{'s' if info['rounds'] != 1 else ''}, "
             f"{info['left_out_cells']} cells left out as glitches ({info['seconds']:.1f} s)"
         )

@@ -92,8 +92,9 @@ TERMS: dict[str, str] = {
     "config_hash": "Hash of the model and the cleaning and reader options the file was cleaned "
     "with.",
     "tool_version": "The mocap-clean version that wrote the row.",
-    "model": "The model folder that cleaned the file (several, comma-separated, for a file "
-    "cleaned by self-trained fold models, one per stretch).",
+    "model": "The model folder that cleaned the file, relative to the output folder when it "
+    "lies inside it (several, comma-separated, for a file cleaned by self-trained fold models, "
+    "one per stretch).",
     "training": "How that model was trained: 'given' (a model passed with --model) or the "
     "self-training record (the folds and rounds, the takes each model did not see).",
 }

@@ -23,6 +23,8 @@ its ``folds/`` folder. :func:`self_train` does the training on motions in memory
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -34,15 +36,18 @@ import numpy as np
 
 from rigidmap.temporal import TemporalRule, excursions, swapped_frames
 
-from .batch import BatchResult, clean_batch
+from . import __version__
+from .batch import BatchResult, check_blocked, clean_batch
 from .cleanup import CleanResult, clean_stretches
 from .errors import ConfigError, MocapError
 from .io import normalise_read_options, read_motion
 from .io.discovery import discover_inputs
+from .io.hashing import file_sha256
 from .models import ModelSet
 from .motion import Motion, mirror_pairs
 
 __all__ = [
+    "LEAVE_OUT",
     "SelfCleanResult",
     "fold_stretches",
     "fold_training_takes",
@@ -52,7 +57,12 @@ __all__ = [
     "self_train",
     "skeleton_key",
     "temporal_glitches",
+    "training_key",
 ]
+
+
+#: What :func:`temporal_glitches` may mark (:attr:`SelfTraining.leave_out`).
+LEAVE_OUT = ("excursions", "back", "none")
 
 
 @dataclass(frozen=True)
@@ -65,8 +75,17 @@ class SelfTraining:
     #: Folds of takes (a take is cleaned by the model of the other folds); fewer takes: one each.
     #: Two keep the whole run within 3x of training once (benchmarks/bench_selftrain.py).
     folds: int = 2
-    #: Stretches of its own time a skeleton's only take is split into.
+    #: Folds of its own time a skeleton's only take is split into.
     time_folds: int = 2
+    #: A lone take's folds as interleaved blocks of about this many seconds (block ``i`` in
+    #: fold ``i mod time_folds``), so every fold model sees a part of every move; None: one
+    #: contiguous stretch per fold. Blocks of 0.5 and 1 s flagged more clean cells than halves
+    #: on the lone Theia take (docs/accuracy.md), so None.
+    block_s: float | None = None
+    #: What the tracks alone leave out of training before the first round: ``"excursions"``
+    #: (every excursion and swap), ``"back"`` (the excursions that jump back, and swaps) or
+    #: ``"none"``.
+    leave_out: str = "excursions"
     #: Most rounds of training the fold models (each leaves out what the previous one corrected).
     max_rounds: int = 2
     #: Another round only when the last one left out more new cells than this share of them.
@@ -81,6 +100,20 @@ class SelfTraining:
                 )
         if not (isinstance(self.min_gain, (int, float)) and 0.0 <= self.min_gain < 1.0):
             raise ConfigError(f"self-training min_gain must be in [0, 1), got {self.min_gain!r}")
+        if self.leave_out not in LEAVE_OUT:
+            raise ConfigError(
+                f"self-training leave_out must be one of {', '.join(LEAVE_OUT)}, "
+                f"got {self.leave_out!r}"
+            )
+        if self.block_s is not None and not (
+            isinstance(self.block_s, (int, float))
+            and not isinstance(self.block_s, bool)
+            and np.isfinite(self.block_s)
+            and self.block_s > 0
+        ):
+            raise ConfigError(
+                f"self-training block_s must be a number of seconds > 0 or None, got {self.block_s!r}"
+            )
 
 
 @dataclass
@@ -150,26 +183,37 @@ def skeleton_key(motion: Motion) -> tuple[tuple[str, str | None], ...]:
     )
 
 
-def temporal_glitches(motion: Motion, rule: TemporalRule = TemporalRule()) -> np.ndarray:
+def temporal_glitches(
+    motion: Motion, rule: TemporalRule = TemporalRule(), which: str = "excursions"
+) -> np.ndarray:
     """Cells that the tracks alone mark as possible glitches, without a model.
 
-    Every excursion of :func:`rigidmap.temporal.excursions` (a piece of a track that leaves it
-    through a jump) and both joints of every left/right swap (:func:`swapped_frames`). Some of
-    them are fast real motion; leaving those out of training costs a few frames.
+    ``which="excursions"``: every excursion of :func:`rigidmap.temporal.excursions` (a piece of a
+    track that leaves it through a jump) and both joints of every left/right swap
+    (:func:`swapped_frames`); some of them are fast real motion. ``"back"``: only the
+    excursions that jump back (two strong jumps, the second undoing the first: evidence on both
+    sides) and the swaps. ``"none"``: nothing.
 
     Returns
     -------
     ndarray of bool, shape (n_frames, n_joints)
     """
+    if which not in LEAVE_OUT:
+        raise ValueError(f"which must be one of {', '.join(LEAVE_OUT)}, got {which!r}")
     out = np.zeros((motion.n_frames, motion.n_joints), dtype=bool)
+    if which == "none":
+        return out
     present = motion.valid & np.isfinite(motion.quaternions).all(axis=-1)
     ft = float(motion.frame_time)
     for j in range(motion.n_joints):
         rows = np.flatnonzero(present[:, j])
         if rows.size < 2:
             continue
-        group = excursions(motion.quaternions[rows, j], rows, ft, rule=rule).group
-        out[rows[group >= 0], j] = True
+        exc = excursions(motion.quaternions[rows, j], rows, ft, rule=rule)
+        keep = exc.group >= 0
+        if which == "back":
+            keep &= exc.back[np.maximum(exc.group, 0)] if exc.back.size else False
+        out[rows[keep], j] = True
     for a, b in mirror_pairs(motion.joint_names):
         rows = np.flatnonzero(present[:, a] & present[:, b])
         if rows.size < 2:
@@ -203,8 +247,12 @@ def fold_stretches(
     if len(motions) == 1:
         n = motions[0].n_frames
         k = max(1, min(settings.time_folds, n // 2))
-        edges = np.linspace(0, n, k + 1).round().astype(int)
-        return [[(i, int(edges[i]), int(edges[i + 1])) for i in range(k)]]
+        blocks = k
+        if settings.block_s is not None:
+            per = max(1, round(settings.block_s / float(motions[0].frame_time)))
+            blocks = max(k, min(n // 2, round(n / per)))
+        edges = np.linspace(0, n, blocks + 1).round().astype(int)
+        return [[(i % k, int(edges[i]), int(edges[i + 1])) for i in range(blocks)]]
     k = min(settings.folds, len(motions))
     return [[(i % k, 0, m.n_frames)] for i, m in enumerate(motions)]
 
@@ -272,7 +320,7 @@ def self_train(
     say = log or (lambda line: None)
     stretches = fold_stretches(motions, settings)
     n_folds = 1 + max(f for st in stretches for f, _, _ in st)
-    excluded = [temporal_glitches(m, rule) & m.valid for m in motions]
+    excluded = [temporal_glitches(m, rule, settings.leave_out) & m.valid for m in motions]
     cells = sum(int(m.valid.sum()) for m in motions)
     left_out = [sum(int(e.sum()) for e in excluded)]
     folds: list[ModelSet] = []
@@ -318,6 +366,47 @@ def self_train(
 
 
 # ------------------------------------------------------------------------------- files
+def training_key(
+    paths: Sequence[Path],
+    settings: SelfTraining,
+    train_options: Mapping[str, Any],
+    read_options: Mapping[str, Mapping[str, Any]],
+    rule: TemporalRule = TemporalRule(),
+) -> str:
+    """What self-trained models depend on, as a hash: the takes' contents in their order, the
+    self-training settings, the training and reader options, the temporal rule and the tool's
+    version. Models saved with the same key are what training again would give."""
+    record = {
+        "takes": [file_sha256(p) for p in paths],
+        "settings": dataclasses.asdict(settings),
+        "train": dict(train_options),
+        "read": {k: dict(v) for k, v in sorted(read_options.items())},
+        "rule": dataclasses.asdict(rule),
+        "version": __version__,
+    }
+    text = json.dumps(record, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _reusable(folder: Path, key: str) -> tuple[dict[str, Any], list[tuple[str, str]]] | None:
+    """The self-training record and (folder, hash) of each fold model saved in ``folder`` by a
+    training with ``key``; None when anything is missing, unreadable or of another training."""
+    try:
+        record = ModelSet.load(folder).manifest.get("self_training") or {}
+        if record.get("key") != key:
+            return None
+        n = int(record["folds"])
+        folds = []
+        for k in range(1, n + 1):
+            fm = ModelSet.load(folder / "folds" / f"fold_{k}")
+            if fm.manifest.get("self_training") != {"fold": k, "of": n, "key": key}:
+                return None
+            folds.append((str(folder / "folds" / f"fold_{k}"), fm.config_hash()))
+    except (MocapError, OSError, KeyError, TypeError, ValueError):
+        return None
+    return record, folds
+
+
 @dataclass
 class SelfCleanResult:
     """What :func:`self_clean` did.
@@ -397,44 +486,70 @@ def self_clean(
         groups.setdefault(skeleton_key(m), []).append((f.path, m))
     if not groups:
         raise MocapError("no readable motion file to train on", file=out)
+    opts = dict(train_options or {})
+    plan = []
+    for g, (_, members) in enumerate(groups.items(), 1):
+        folder = model_root if len(groups) == 1 else model_root / f"skeleton_{g}"
+        key = training_key([p for p, _ in members], settings, opts, options)
+        plan.append((folder, members, key, None if dry_run else _reusable(folder, key)))
+    if not dry_run and any(reuse is None for *_, reuse in plan):
+        # New models make every earlier output another configuration: refuse before training.
+        check_blocked(files, out, bool(batch_options.get("overwrite", False)))
     result_models: dict[str, Path] = {}
     trained: dict[str, dict[str, Any]] = {}
     pieces: dict[str, tuple[tuple[str, str, int, int], ...]] = {}
     training_label: dict[str, str] = {}
-    opts = dict(train_options or {})
-    for g, (_, members) in enumerate(groups.items(), 1):
-        folder = model_root if len(groups) == 1 else model_root / f"skeleton_{g}"
+    for folder, members, key, reuse in plan:
         label = str(folder.relative_to(out))
         result_models[label] = folder
         takes = f"{len(members)} take{'s' if len(members) != 1 else ''}"
-        say(f"{folder}: self-training on {takes} of one skeleton")
         if dry_run:
+            say(f"{folder}: self-training on {takes} of one skeleton")
             continue
-        st = self_train([m for _, m in members], settings=settings, log=say, **opts)
-        assert st.models is not None
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        st.models.manifest["self_training"] = st.record(settings)
-        st.models.save(folder, overwrite=True)
-        fold_dirs = []
-        (folder / "folds").mkdir(exist_ok=True)
-        for k, fm in enumerate(st.folds, 1):
-            fm.manifest["self_training"] = {"fold": k, "of": len(st.folds)}
-            fold_dirs.append((str(fm.save(folder / "folds" / f"fold_{k}", overwrite=True)),
-                              fm.config_hash()))  # fmt: skip
-        for (path, _), stretch in zip(members, st.stretches, strict=True):
-            key = str(path.absolute())
-            pieces[key] = tuple((*fold_dirs[f], a, b) for f, a, b in stretch)
+        t0 = time.perf_counter()
+        motions = [m for _, m in members]
+        if reuse is not None:
+            record, fold_dirs = reuse
+            say(
+                f"{folder}: reusing the models trained on the same {takes} with the same "
+                "settings (nothing trained)"
+            )
+            rounds, left = int(record["rounds"]), int(record["left_out_cells"][-1])
+            stretches = fold_stretches(motions, settings)
+        else:
+            say(f"{folder}: self-training on {takes} of one skeleton")
+            st = self_train(motions, settings=settings, log=say, **opts)
+            assert st.models is not None
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            st.models.manifest["self_training"] = {
+                **st.record(settings),
+                "inputs": [{"file": p.name, "sha256": file_sha256(p)} for p, _ in members],
+                "key": key,
+            }
+            st.models.save(folder, overwrite=True)
+            fold_dirs = []
+            (folder / "folds").mkdir(exist_ok=True)
+            for k, fm in enumerate(st.folds, 1):
+                # The key too: a fold of an earlier training is never taken for this one's.
+                fm.manifest["self_training"] = {"fold": k, "of": len(st.folds), "key": key}
+                fold_dirs.append((str(fm.save(folder / "folds" / f"fold_{k}", overwrite=True)),
+                                  fm.config_hash()))  # fmt: skip
+            rounds, left, stretches = st.rounds, st.left_out[-1], st.stretches
+        for (path, _), stretch in zip(members, stretches, strict=True):
+            akey = str(path.absolute())
+            pieces[akey] = tuple((*fold_dirs[f], a, b) for f, a, b in stretch)
             folds_used = sorted({f + 1 for f, _, _ in stretch})
-            training_label[key] = (
+            training_label[akey] = (
                 f"self-trained ({label}, fold {', '.join(map(str, folds_used))} of "
-                f"{len(st.folds)}, {st.rounds} round{'s' if st.rounds != 1 else ''})"
+                f"{len(fold_dirs)}, {rounds} round{'s' if rounds != 1 else ''})"
             )
         trained[label] = {
             "takes": len(members),
-            "folds": len(st.folds),
-            "rounds": st.rounds,
-            "left_out_cells": st.left_out[-1] if st.left_out else 0,
-            "seconds": round(st.seconds, 3),
+            "folds": len(fold_dirs),
+            "rounds": rounds,
+            "left_out_cells": left,
+            "seconds": round(time.perf_counter() - t0, 3),
+            "reused": reuse is not None,
         }
     if dry_run:
         return SelfCleanResult(None, result_models, trained, [f.label for f in files])

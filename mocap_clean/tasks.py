@@ -94,6 +94,18 @@ def init_worker(model_dir: str, model_hash: str, progress: Any = None) -> None:
         _worker_models(model_dir, model_hash)
 
 
+def _out_relative(model_dir: str, task: FileTask) -> str:
+    """A model folder as the manifest names it: relative to the output folder when inside it
+    (the folder stays valid when moved), else as given."""
+    if not task.output or not task.relative:
+        return model_dir
+    out = Path(task.output).parents[len(Path(task.relative).parts) - 1]
+    try:
+        return Path(model_dir).absolute().relative_to(out.absolute()).as_posix()
+    except ValueError:
+        return model_dir
+
+
 def manifest_row(task: FileTask, status: str, error: str | None, seconds: float) -> dict[str, Any]:
     return {
         "file": task.label,
@@ -104,7 +116,8 @@ def manifest_row(task: FileTask, status: str, error: str | None, seconds: float)
         "seconds": float(seconds),
         "config_hash": task.config_hash,
         "tool_version": __version__,
-        "model": ", ".join(sorted({p[0] for p in task.pieces})) or task.model_dir,
+        "model": ", ".join(sorted({_out_relative(p[0], task) for p in task.pieces}))
+        or _out_relative(task.model_dir, task),
         "training": task.training,
     }
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mocap_clean import ConfigError, ModelSet, read_motion
+from mocap_clean import ConfigError, MocapError, ModelSet, read_motion
 from mocap_clean.cleanup import clean, clean_stretches
 from mocap_clean.pipeline import load_pipeline, run_pipeline
 from mocap_clean.selftrain import (
@@ -24,6 +24,7 @@ from mocap_clean.selftrain import (
     self_train,
     skeleton_key,
     temporal_glitches,
+    training_key,
 )
 from rigidmap import quaternion as Q
 
@@ -87,22 +88,25 @@ def test_clean_takes_are_written_back_unchanged(cleaned, session: Path):
     assert (done.batch.manifest["status"] == "ok").all()
 
 
-def test_the_model_is_saved_for_reuse_and_the_manifest_says_how(cleaned):
+def test_the_model_is_saved_for_reuse_and_the_manifest_says_how(cleaned, session: Path):
     out, done, lines = cleaned
     assert done.models == {"model": out / "model"}
     models = ModelSet.load(out / "model")
     record = models.manifest["self_training"]
     assert record["rounds"] == done.trained["model"]["rounds"] >= 1
     assert record["folds"] == 2 and len(record["takes"]) == 6
+    assert [e["file"] for e in record["inputs"]] == sorted(p.name for p in session.glob("*.bvh"))
     for k in (1, 2):
         assert ModelSet.load(out / "model" / "folds" / f"fold_{k}").manifest["self_training"] == {
             "fold": k,
             "of": 2,
+            "key": record["key"],
         }
     manifest = pd.read_parquet(out / "manifest.parquet")
     assert manifest["training"].str.startswith("self-trained (model, fold").all()
     assert manifest["training"].str.contains("round").all()
-    assert manifest["model"].str.contains("folds").all()
+    # Relative to the output folder: it stays valid when the folder moves.
+    assert set(manifest["model"]) == {"model/folds/fold_1", "model/folds/fold_2"}
     assert any(line.endswith("self-training on 6 takes of one skeleton") for line in lines)
     assert any(line.startswith("round 1:") for line in lines)
 
@@ -120,10 +124,56 @@ def test_reuse_of_the_saved_model_finds_the_same_glitches(cleaned, session: Path
 
 
 @pytest.mark.slow
-def test_a_second_run_skips_every_file(cleaned, session: Path):
+def test_a_second_run_reuses_the_models_and_skips_every_file(cleaned, session: Path):
     out, _, _ = cleaned
-    again = self_clean([session], out, train_options=SMALL, workers=1, progress=False)
-    assert (again.batch.manifest["status"] == "skipped").all()  # seeded: the same models
+    stamp = (out / "model" / "manifest.json").stat().st_mtime_ns
+    lines: list[str] = []
+    again = self_clean(
+        [session], out, train_options=SMALL, workers=1, progress=False, log=lines.append
+    )
+    assert (again.batch.manifest["status"] == "skipped").all()
+    assert again.trained["model"]["reused"]
+    assert any("reusing the models trained on the same 6 takes" in line for line in lines)
+    assert not any(line.startswith("round") for line in lines)  # nothing trained
+    assert (out / "model" / "manifest.json").stat().st_mtime_ns == stamp
+
+
+def test_other_settings_are_refused_before_training_when_an_earlier_clean_is_there(
+    cleaned, session: Path
+):
+    out, _, _ = cleaned
+    lines: list[str] = []
+    with pytest.raises(MocapError, match="earlier clean with another model or settings"):
+        self_clean(
+            [session], out, settings=SelfTraining(max_rounds=1), train_options=SMALL,
+            workers=1, progress=False, log=lines.append,
+        )  # fmt: skip
+    assert not any(line.startswith("round") for line in lines)
+
+
+def test_an_existing_output_is_refused_before_training(session: Path, tmp_path: Path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "take_02.bvh").write_text("not ours")
+    lines: list[str] = []
+    with pytest.raises(MocapError, match="output exists"):
+        self_clean([session], out, train_options=SMALL, workers=1, progress=False,
+                   log=lines.append)  # fmt: skip
+    assert not any(line.startswith("round") for line in lines)
+    assert not (out / "model").exists()
+    assert (out / "take_02.bvh").read_text() == "not ours"
+
+
+def test_training_key_follows_the_contents_and_the_settings(session: Path, tmp_path: Path):
+    paths = sorted(session.glob("*.bvh"))
+    key = training_key(paths, SelfTraining(), SMALL, {})
+    assert training_key(paths, SelfTraining(), dict(SMALL), {}) == key
+    assert training_key(paths, SelfTraining(max_rounds=1), SMALL, {}) != key
+    assert training_key(paths, SelfTraining(), {**SMALL, "seed": 1}, {}) != key
+    assert training_key(paths[::-1], SelfTraining(), SMALL, {}) != key
+    edited = tmp_path / paths[0].name
+    edited.write_bytes(paths[0].read_bytes() + b"\n")
+    assert training_key([edited, *paths[1:]], SelfTraining(), SMALL, {}) != key
 
 
 # ------------------------------------------------------------------------ the pieces
@@ -136,16 +186,67 @@ def test_temporal_glitches_marks_the_listed_glitches_without_a_model():
     assert not temporal_glitches(read_motion(FIXTURES / "takes" / "take_02.bvh")).any()
 
 
+def test_temporal_glitches_back_marks_a_subset_and_none_marks_nothing():
+    m = read_motion(FIXTURES / "takes" / "take_01.bvh")
+    every = temporal_glitches(m)
+    back = temporal_glitches(m, which="back")
+    assert not (back & ~every).any()
+    assert not temporal_glitches(m, which="none").any()
+    with pytest.raises(ValueError, match="which"):
+        temporal_glitches(m, which="some")
+
+
 def test_fold_stretches_of_takes_and_of_one_take():
     m = read_motion(FIXTURES / "takes" / "take_02.bvh")
     many = fold_stretches([m] * 7, SelfTraining(folds=3))
     assert [s[0][0] for s in many] == [0, 1, 2, 0, 1, 2, 0]
     assert all(s == [(s[0][0], 0, m.n_frames)] for s in many)
     assert [s[0][0] for s in fold_stretches([m] * 2, SelfTraining(folds=3))] == [0, 1]
-    (one,) = fold_stretches([m], SelfTraining(time_folds=4))
+    (one,) = fold_stretches([m], SelfTraining(time_folds=4, block_s=None))
     assert [f for f, _, _ in one] == [0, 1, 2, 3]
     assert one[0][1] == 0 and one[-1][2] == m.n_frames
     assert all(a[2] == b[1] for a, b in itertools.pairwise(one))
+
+
+def test_a_lone_take_is_folded_in_interleaved_blocks():
+    m = read_motion(FIXTURES / "takes" / "take_02.bvh")
+    block = 0.25
+    (one,) = fold_stretches([m], SelfTraining(time_folds=2, block_s=block))
+    per = block / m.frame_time
+    assert len(one) == round(m.n_frames / per) > 2
+    assert [f for f, _, _ in one] == [i % 2 for i in range(len(one))]
+    assert one[0][1] == 0 and one[-1][2] == m.n_frames
+    assert all(a[2] == b[1] for a, b in itertools.pairwise(one))
+    assert all(abs((b - a) - per) <= 1 for _, a, b in one)
+    # Blocks longer than the take: one per fold.
+    (few,) = fold_stretches([m], SelfTraining(time_folds=3, block_s=1e6))
+    assert [f for f, _, _ in few] == [0, 1, 2]
+
+
+def test_interleaved_stretches_clean_once_per_model():
+    m = read_motion(FIXTURES / "takes" / "take_01.bvh")
+    a = ModelSet.train([read_motion(FIXTURES / "train" / "train_01.bvh")], **SMALL)
+    b = ModelSet.train([read_motion(FIXTURES / "train" / "train_02.bvh")], **SMALL)
+    n = m.n_frames
+    cuts = [0, n // 4, n // 2, 3 * n // 4, n]
+    sets = [a, b, a, b]
+    mixed = clean_stretches(m, [(s, x, y) for s, x, y in zip(sets, cuts, cuts[1:], strict=False)])
+    whole = {id(s): clean(m, s) for s in (a, b)}
+    n_j = len(mixed.frames) // n
+    for s, x, y in zip(sets, cuts, cuts[1:], strict=False):
+        pd.testing.assert_frame_equal(
+            mixed.frames.iloc[x * n_j : y * n_j].reset_index(drop=True),
+            whole[id(s)].frames.iloc[x * n_j : y * n_j].reset_index(drop=True),
+        )
+        fix = mixed.frames["corrected"].to_numpy()[x * n_j : y * n_j].reshape(y - x, n_j)
+        cols = [m.joint_index(j) for j in mixed.frames["joint"].iloc[:n_j]]
+        got = mixed.motion.quaternions[x:y][:, cols]
+        # (written through the take's Euler channels: equal to rounding)
+        np.testing.assert_allclose(
+            got[fix], whole[id(s)].motion.quaternions[x:y][:, cols][fix], atol=1e-9
+        )
+        assert np.array_equal(got[~fix], m.quaternions[x:y][:, cols][~fix])
+    assert mixed.frames["corrected"].any()
 
 
 def test_fold_training_takes_leave_out_the_held_stretch_and_the_glitches():
@@ -203,7 +304,16 @@ def test_skeleton_key_ignores_joint_order():
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("folds", 1), ("time_folds", 0), ("max_rounds", 0), ("min_gain", 1.5)]
+    ("field", "value"),
+    [
+        ("folds", 1),
+        ("time_folds", 0),
+        ("max_rounds", 0),
+        ("min_gain", 1.5),
+        ("block_s", 0.0),
+        ("block_s", True),
+        ("leave_out", "all"),
+    ],
 )
 def test_self_training_settings_are_checked(field: str, value: float):
     with pytest.raises(ConfigError, match=field):
