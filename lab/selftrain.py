@@ -223,6 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m lab.selftrain", description=__doc__.split("\n")[0])
     ap.add_argument("--folders", default=",".join(FOLDERS))
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument(
+        "--first-seed", type=int, default=0,
+        help="the first seed (a run of more seeds after an earlier one; merge with --summarise)",
+    )  # fmt: skip
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--chunk", type=int, default=5, help="seeds per task (the pool's unit)")
     ap.add_argument("--data", type=Path, default=SHARED)
@@ -236,15 +240,17 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument("--json", type=Path)
     ap.add_argument(
-        "--summarise", type=Path, metavar="JSON", help="print the table of an earlier --json run"
-    )
+        "--summarise", type=Path, nargs="+", metavar="JSON",
+        help="print the table of earlier --json runs (their rows pooled)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.summarise:
-        print("\n".join(summarise(json.loads(args.summarise.read_text()))))
+        print("\n".join(summarise([r for p in args.summarise for r in json.loads(p.read_text())])))
         return 0
     names = args.folders.split(",")
     # Tasks of ``chunk`` seeds, each folder's first chunk before any second one.
-    chunks = [range(a, min(a + args.chunk, args.seeds)) for a in range(0, args.seeds, args.chunk)]
+    last = args.first_seed + args.seeds
+    chunks = [range(a, min(a + args.chunk, last)) for a in range(args.first_seed, last, args.chunk)]
     tasks = [(n, c) for c in chunks for n in names]
     settings = SelfTraining(leave_out=args.leave_out, block_s=args.block_s or None)
     rows: list[dict[str, Any]] = []

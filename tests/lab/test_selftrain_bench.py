@@ -46,3 +46,26 @@ def test_games105_folder_self_trained_meets_the_goals():
     assert by["self"]["clean_flag"] <= 0.5
     assert by["self"]["recall"] >= by["clean"]["recall"] - 0.05
     assert by["self"]["changed"] == 0  # the take left as it is changes nowhere
+
+
+def test_summarise_pools_several_runs(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps([_row("a", "self", 0, 1.0, 0.0), _row("a", "self", 1, 0.9, 0.2)]))
+    b.write_text(json.dumps([_row("a", "self", 2, 0.95, 0.1)]))
+    assert lab.main(["--summarise", str(a), str(b)]) == 0
+    (line,) = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("a ")]
+    assert "     3" in line and "0.950/0.900" in line
+
+
+@pytest.mark.shared_data
+def test_the_theia_capture_glitches_are_runs_that_jump_back():
+    from mocap_clean import read_motion
+    from mocap_clean.selftrain import temporal_glitches
+
+    m = read_motion(shared_file("c3d", "theia_rotation_example.c3d"))
+    back = temporal_glitches(m, which="back")
+    # Marked by the tracks alone, whatever model judges them.
+    (first, last) = lab.CAPTURE_GLITCHES["theia_alone"]["l_larm"][1]
+    assert back[first : last + 1, m.joint_index("l_larm")].all()
+    assert not back[first - 1, m.joint_index("l_larm")]
+    assert not back[last + 1, m.joint_index("l_larm")]
