@@ -6,17 +6,19 @@ are the training set, under two rules that keep a take's own glitches from teach
 * **Held out.** Each take is cleaned by a model that did not see it: the takes of one skeleton are
   split into ``folds`` folds (round robin in path order; leave-one-take-out when there are no more
   takes than folds) and the takes of fold *i* are cleaned by the model trained on the other
-  folds. A skeleton with one take is split into ``time_folds`` stretches of its own time, each
-  cleaned by the model trained on the others.
+  folds. A skeleton with one take is split into ``time_folds`` stretches of its own time (or
+  interleaved blocks of ``block_s`` seconds), each cleaned by the model trained on the others.
 * **Glitches left out.** Frames the temporal evidence marks as glitches are not trained on:
-  first every excursion of :func:`rigidmap.temporal.excursions` and every left/right swap, found
-  on the tracks alone; then, round after round, the cells the held-out models corrected. A round
+  first what the tracks alone mark (``leave_out``: every excursion of
+  :func:`rigidmap.temporal.excursions` and every left/right swap, by default); then, round after
+  round, the cells the held-out models corrected. A round
   trains the fold models again on what is left; the rounds stop when a round leaves out fewer
   new cells than ``min_gain`` of the training cells, or after ``max_rounds``.
 
 The model of the whole folder (every take, its glitches left out) is saved for reuse
 (``mocap-clean clean ... --model OUT/model``); the fold models that cleaned the takes are saved in
-its ``folds/`` folder. :func:`self_train` does the training on motions in memory;
+its ``folds/`` folder. A later :func:`self_clean` into the same folder with the same takes (by
+content) and settings (:func:`training_key`) reuses them instead of training again. :func:`self_train` does the training on motions in memory;
 :func:`self_clean` does it for files and cleans them with :func:`mocap_clean.batch.clean_batch`.
 """
 
