@@ -45,7 +45,7 @@ from .errors import ConfigError, MocapError
 from .io import normalise_read_options, read_motion
 from .io.discovery import discover_inputs
 from .io.hashing import file_sha256
-from .models import ModelSet
+from .models import MANIFEST_NAME, ModelSet
 from .motion import Motion, mirror_pairs
 
 __all__ = [
@@ -494,6 +494,9 @@ def self_clean(
         folder = model_root if len(groups) == 1 else model_root / f"skeleton_{g}"
         key = training_key([p for p, _ in members], settings, opts, options)
         plan.append((folder, members, key, None if dry_run else _reusable(folder, key)))
+    for folder, _, _, reuse in plan:
+        if not dry_run and reuse is None and (folder / MANIFEST_NAME).is_file():
+            say(f"{folder}: trained on other takes or settings; it will be trained again")
     if not dry_run and any(reuse is None for *_, reuse in plan):
         # New models make every earlier output another configuration: refuse before training.
         check_blocked(files, out, bool(batch_options.get("overwrite", False)))

@@ -149,6 +149,8 @@ def test_other_settings_are_refused_before_training_when_an_earlier_clean_is_the
             workers=1, progress=False, log=lines.append,
         )  # fmt: skip
     assert not any(line.startswith("round") for line in lines)
+    assert any(line.endswith("trained on other takes or settings; it will be trained again")
+               for line in lines)  # fmt: skip
 
 
 def test_an_existing_output_is_refused_before_training(session: Path, tmp_path: Path):
