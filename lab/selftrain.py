@@ -12,7 +12,11 @@ folder × seed × method: ``recall`` (corrupted cells flagged invalid, not left 
 that moved closer to the original), ``changed`` (cells changed in the take left as it is).
 
     python -m lab.selftrain --seeds 10 --json out/selftrain.json
-    python -m lab.selftrain --summarise out/selftrain.json
+    python -m lab.selftrain --first-seed 10 --seeds 5 --json out/more.json   # more seeds later
+    python -m lab.selftrain --summarise out/selftrain.json out/more.json
+
+``--leave-out`` and ``--block-s`` grade other self-training settings
+(:class:`mocap_clean.selftrain.SelfTraining`).
 """
 
 from __future__ import annotations
