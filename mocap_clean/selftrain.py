@@ -18,8 +18,9 @@ are the training set, under two rules that keep a take's own glitches from teach
 The model of the whole folder (every take, its glitches left out) is saved for reuse
 (``mocap-clean clean ... --model OUT/model``); the fold models that cleaned the takes are saved in
 its ``folds/`` folder. A later :func:`self_clean` into the same folder with the same takes (by
-content) and settings (:func:`training_key`) reuses them instead of training again. :func:`self_train` does the training on motions in memory;
-:func:`self_clean` does it for files and cleans them with :func:`mocap_clean.batch.clean_batch`.
+content) and settings (:func:`training_key`) reuses them instead of training again.
+:func:`self_train` does the training on motions in memory; :func:`self_clean` does it for files
+and cleans them with :func:`mocap_clean.batch.clean_batch`.
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ class SelfTraining:
             and self.block_s > 0
         ):
             raise ConfigError(
-                f"self-training block_s must be a number of seconds > 0 or None, got {self.block_s!r}"
+                "self-training block_s must be a number of seconds > 0 or None, "
+                f"got {self.block_s!r}"
             )
 
 
