@@ -61,7 +61,7 @@ def hull_target(region: Region, x: Array) -> Array:
     ok = region.passes_landing(h)
     if not ok.all():
         bad = np.flatnonzero(~ok)
-        i, _ = region.exemplars.index.query(x[bad], k=1)
+        i, _ = region.exemplars.search.query(x[bad], k=1)
         h[bad] = region.exemplars.points[i]
     return h
 
@@ -153,7 +153,7 @@ def land_on_surface(
     d_cand = np.where(ok_t, d_t, d_b)
     lost = np.flatnonzero(~ok_t & ~ok_b)
     if lost.size:
-        i, _ = region.exemplars.index.query(x[lost], k=1)
+        i, _ = region.exemplars.search.query(x[lost], k=1)
         cand[lost] = region.exemplars.points[i]
         d_cand[lost] = region.test(cand[lost], tol)[1]
     landed, n_steps = margin_search(region, x, cand, halvings + 2, d_x, d_cand)

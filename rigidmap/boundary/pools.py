@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rigidmap.boundary.tuning import BoundaryTuning
-from rigidmap.neighbours import NearestIndex
+from rigidmap.neighbours import NearestIndex, TreeIndex
 from rigidmap.neighbours import kernels as nearest
 
 __all__ = [
@@ -63,9 +63,11 @@ class Shell(NamedTuple):
     points: Array
     #: Positions of the shell exemplars among all exemplars.
     ids: IntArray
+    #: The compiled search over ``points`` (the same answers as ``index``).
+    search: TreeIndex
 
 
-def build_pool(index: NearestIndex, centres: Array, size: int) -> Pool:
+def build_pool(index: NearestIndex | TreeIndex, centres: Array, size: int) -> Pool:
     """The ``size`` points of ``index`` nearest each centre (all of them when fewer)."""
     pools = LazyPools(index, centres, size)
     return pools.get()
@@ -79,7 +81,7 @@ class LazyPools:
     A pool is the same whenever it is built: each centre's query is independent of the others.
     """
 
-    def __init__(self, index: NearestIndex, centres: Array, size: int) -> None:
+    def __init__(self, index: NearestIndex | TreeIndex, centres: Array, size: int) -> None:
         self.index = index
         self.centres = np.array(centres, dtype=np.float64, order="C")
         n = self.centres.shape[0]
@@ -187,7 +189,9 @@ class Exemplars:
     """The exemplars of a fitted boundary, their interior radii and the indexes over them.
 
     The indexes (KD-trees, bucket grid, pools, boundary shell) are built on first use and not
-    saved: they follow from ``points``, ``radius`` and ``tuning``. Each exemplar's pools are
+    saved: they follow from ``points``, ``radius`` and ``tuning``. The test and the correction
+    search with :attr:`search` (compiled); :attr:`index` (scipy's cKDTree, the same answers) is
+    the fit's. Each exemplar's pools are
     built when a query first reaches that exemplar (:class:`LazyPools`): saving them all (272
     indices per exemplar) would grow a 9 MB model of 26 local maps on 5,550 frames by 80–160 MB
     to spare work a take mostly does not need.
@@ -213,7 +217,9 @@ class Exemplars:
         self.points = points
         self.radius = radius
         self.tuning = tuning
-        self.index = NearestIndex(points) if index is None else index
+        #: The compiled search over ``points`` (built on first use); exemplars identical in
+        #: coordinates and interior radius are interchangeable to the test and the correction.
+        self.search = TreeIndex(points, radius, index)
         self._shell: Shell | None = None
         self._neighbour_pools: dict[int, LazyPools] = {}
         self._shell_pools: LazyPools | None = None
@@ -221,6 +227,11 @@ class Exemplars:
 
     def __len__(self) -> int:
         return self.points.shape[0]
+
+    @property
+    def index(self) -> NearestIndex:
+        """cKDTree over ``points`` (built on first use)."""
+        return self.search.reference
 
     # ------------------------------------------------------------------------------- all exemplars
 
@@ -235,7 +246,7 @@ class Exemplars:
         if rho < self.tuning.grid_min_radius:
             # Sparse trajectories (real takes): the grid would miss for most queries; the tree
             # alone is faster (see docs/tuning.md, section "Local boundary").
-            i, ang = self.index.query(x, k=1)
+            i, ang = self.search.query(x, k=1)
             return np.asarray(i, dtype=np.intp).reshape(-1), np.asarray(ang).reshape(-1)
         if self._grid is None:
             pts = np.ascontiguousarray(np.concatenate([self.points, -self.points]))
@@ -249,12 +260,12 @@ class Exemplars:
         ang = 4.0 * np.arcsin(np.clip(ch / 2.0, 0.0, 1.0))
         i = (idx % len(self)).astype(np.intp)
         if miss.size:
-            i[miss], ang[miss] = self.index.query(x[miss], k=1)
+            i[miss], ang[miss] = self.search.query(x[miss], k=1)
         return i, ang
 
     def knn(self, x: Array, k: int) -> IntArray:
-        """The ``k`` exemplars nearest each row from the KD-tree, shape (n, k), nearest first."""
-        return np.ascontiguousarray(self.index.query(x, k=k)[0].reshape(x.shape[0], k))
+        """The ``k`` exemplars nearest each row from the k-d tree, shape (n, k), nearest first."""
+        return np.ascontiguousarray(self.search.query(x, k=k)[0].reshape(x.shape[0], k))
 
     def neighbour_pools(self, k: int, rows: ArrayLike | None = None) -> Pool:
         """Each exemplar's :attr:`BoundaryTuning.neighbour_pool` nearest exemplars (at least
@@ -262,12 +273,12 @@ class Exemplars:
         Only the pools of exemplars ``rows`` are certain to be built (all when None)."""
         size = max(self.tuning.neighbour_pool, k)
         if size not in self._neighbour_pools:
-            self._neighbour_pools[size] = LazyPools(self.index, self.points, size)
+            self._neighbour_pools[size] = LazyPools(self.search, self.points, size)
         return self._neighbour_pools[size].get(rows)
 
     def pool(self, centres: Array) -> Pool:
         """Candidate neighbours for arc searches near ``centres`` (n, 4)."""
-        return build_pool(self.index, centres, self.tuning.pool)
+        return build_pool(self.search, centres, self.tuning.pool)
 
     # ------------------------------------------------------------------------------- the shell
 
@@ -279,7 +290,8 @@ class Exemplars:
             cut = max(self.tuning.shell_fraction * float(np.median(r)), float(r.min()))
             ids = np.flatnonzero(r <= cut)
             pts = self.points[ids]
-            self._shell = Shell(NearestIndex(pts), pts, ids)
+            index = NearestIndex(pts)
+            self._shell = Shell(index, pts, ids, TreeIndex(pts, reference=index))
         return self._shell
 
     def patch_size(self) -> int:
@@ -294,14 +306,14 @@ class Exemplars:
         exemplars ``rows`` are certain to be built (all when None)."""
         if self._shell_pools is None:
             size = self.patch_size() + self.tuning.shell_pool_extra
-            self._shell_pools = LazyPools(self.shell().index, self.points, size)
+            self._shell_pools = LazyPools(self.shell().search, self.points, size)
         return self._shell_pools.get(rows)
 
     def shell_pool(self, centres: Array) -> Pool:
         """Shell exemplars around each of ``centres`` (n, 4) (a patch plus
         :attr:`BoundaryTuning.shell_patch_pool`), for the refinement's patches."""
         size = self.patch_size() + self.tuning.shell_patch_pool
-        return build_pool(self.shell().index, centres, size)
+        return build_pool(self.shell().search, centres, size)
 
     def shell_patches(
         self, b: Array, pool: Pool | None = None, rows: ArrayLike | None = None
@@ -312,12 +324,12 @@ class Exemplars:
         m = self.patch_size()
         n = b.shape[0]
         if pool is None:
-            return np.ascontiguousarray(shell.index.query(b, k=m)[0].reshape(n, m), dtype=np.int64)
+            return np.ascontiguousarray(shell.search.query(b, k=m)[0].reshape(n, m), dtype=np.int64)
         r = np.arange(n, dtype=np.int64) if rows is None else rows
         patch, ok = pooled_knn(b, r, pool, shell.points, m)
         miss = np.flatnonzero(~ok)
         if miss.size:
             # Not re-centred: on sparse real data most misses miss again next round, and a
             # patch-sized query is half the cost of a pool-sized one.
-            patch[miss] = shell.index.query(b[miss], k=m)[0].reshape(miss.size, m)
+            patch[miss] = shell.search.query(b[miss], k=m)[0].reshape(miss.size, m)
         return patch

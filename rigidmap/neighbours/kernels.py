@@ -261,7 +261,7 @@ _PRUNE_SLACK = 1e-13
 
 
 @nb.njit(**_EXACT)
-def tree_build(points_rot: np.ndarray, leaf: int) -> tuple:
+def tree_build(points_rot: np.ndarray, leaf: int, truncate: bool = True) -> tuple:
     """k-d tree over ``points_rot`` (M, 4): median splits on the widest axis of each node's box.
 
     Parameters
@@ -270,6 +270,9 @@ def tree_build(points_rot: np.ndarray, leaf: int) -> tuple:
         Points in the frame used for the bounds (any rotation of the search frame), M ≥ 1.
     leaf : int
         Largest number of points in a leaf.
+    truncate : bool
+        A node of identical points keeps only its smallest index (enough for the nearest point;
+        False keeps them all, for k-nearest searches).
 
     Returns
     -------
@@ -319,7 +322,8 @@ def tree_build(points_rot: np.ndarray, leaf: int) -> tuple:
             # Identical points (a constant joint's map): one leaf, and only the smallest index
             # can win (equal distances go to the smallest index), so the leaf keeps just that one.
             order[s:e] = np.sort(order[s:e])
-            stop[k] = s + 1
+            if truncate:
+                stop[k] = s + 1
             continue
         seg = order[s:e]
         keys = np.empty(e - s)
@@ -470,8 +474,9 @@ def tree_nearest(
     return idx, dist
 
 
-def exact_tree(weights: np.ndarray, leaf: int = 16) -> tuple:
-    """The arguments of :func:`tree_nearest` after the queries, for ``±weights`` (M, 4).
+def exact_tree(weights: np.ndarray, leaf: int = 16, truncate: bool = True) -> tuple:
+    """The arguments of :func:`tree_nearest` after the queries, for ``±weights`` (M, 4)
+    (``truncate``: see :func:`tree_build`).
 
     The tree's bounds live in the principal frame of the weights (axes along their spread, so the
     boxes of a thin or bunched map stay tight); its distances come from ``weights`` as they are.
@@ -480,5 +485,5 @@ def exact_tree(weights: np.ndarray, leaf: int = 16) -> tuple:
     w = np.ascontiguousarray(weights, dtype=np.float64)
     _, _, vt = np.linalg.svd(w - w.mean(axis=0), full_matrices=False)
     rot = np.ascontiguousarray(vt) if vt.shape == (4, 4) else np.eye(4)
-    order, *tree = tree_build(np.ascontiguousarray(w @ rot.T), leaf)
+    order, *tree = tree_build(np.ascontiguousarray(w @ rot.T), leaf, truncate)
     return (rot, w, np.ascontiguousarray(w[order]), order, *tree)

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from test_metrics import brute_nearest, rotation_about_z
 
 from rigidmap import layouts, neighbours, quaternion
+from tests.conftest import shared_file
 
 
 @settings(max_examples=30, deadline=None)
@@ -69,7 +70,7 @@ def test_nearest_never_returns_both_signs_of_a_point():
 def test_brute_force_fallback_matches_reference():
     points = quaternion.random(40, seed=11)
     queries = quaternion.random(30, seed=12)
-    idx, chord = neighbours._brute_force(queries, points, 4)
+    idx, chord = neighbours.brute_force(queries, points, 4)
     _, ref_ang = brute_nearest(queries, points, 4)
     np.testing.assert_allclose(4 * np.arcsin(chord / 2), ref_ang, atol=1e-6)
     np.testing.assert_allclose(quaternion.angle(queries[:, None], points[idx]), ref_ang, atol=1e-9)
@@ -95,3 +96,99 @@ def test_nearest_known_angle():
     idx, ang = neighbours.nearest(rotation_about_z([30.0, 100.0, 170.0, -175.0]), points)
     np.testing.assert_array_equal(idx, [0, 1, 2, 2])
     np.testing.assert_allclose(np.degrees(ang), [30.0, 10.0, 10.0, 5.0], atol=1e-9)
+
+
+# ------------------------------------------------------------------ the compiled index
+
+
+def _interchangeable(points, key, a, b):
+    """Whether indices ``a`` and ``b`` name points equal in coordinates and key, elementwise."""
+    same = np.all(points[a] == points[b], axis=-1)
+    return same if key is None else same & (key[a] == key[b])
+
+
+def _assert_same_answers(points, queries, k, key=None):
+    """TreeIndex answers as NearestIndex does: angles bit for bit, indices up to points equal in
+    coordinates and key."""
+    ref = neighbours.NearestIndex(points)
+    tree = neighbours.TreeIndex(points, key)
+    i0, a0 = ref.query(queries, k)
+    i1, a1 = tree.query(queries, k)
+    assert i1.shape == i0.shape and i1.dtype == i0.dtype
+    np.testing.assert_array_equal(a1, a0)
+    kk = None if key is None else np.asarray(key)
+    assert _interchangeable(ref.points, kk, i0, i1).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_points=st.integers(1, 300),
+    n_queries=st.integers(0, 60),
+    k=st.integers(1, 40),
+    spread=st.sampled_from([1.0, 0.05, 1e-4]),
+)
+def test_tree_index_answers_as_the_cktree_does(seed, n_points, n_queries, k, spread):
+    rng = np.random.default_rng(seed)
+    # Bunched points (a joint that barely moves) as well as spread ones, and queries near them.
+    centre = quaternion.random(1, seed=rng)
+    points = quaternion.multiply(
+        quaternion.exp_map(spread * rng.normal(size=(n_points, 3))), centre
+    )
+    queries = quaternion.multiply(
+        quaternion.exp_map(spread * rng.normal(size=(n_queries, 3))), centre
+    )
+    _assert_same_answers(points, queries, min(k, n_points))
+
+
+@pytest.mark.parametrize("k", [1, 4, 32])
+def test_tree_index_with_duplicates_and_ties(k):
+    """Held frames (exact duplicates), copies one rounding apart (equal distances between
+    different points: the reference answers those rows), both signs, and 180° queries."""
+    rng = np.random.default_rng(3)
+    base = quaternion.random(40, seed=rng)
+    held = np.repeat(base[:5], 30, axis=0)
+    nudged = base[5:10] * (1.0 + 2.0**-52)  # the same rotations, one rounding apart
+    points = np.concatenate([base, held, nudged, -base[10:15]])
+    queries = np.concatenate(
+        [points, quaternion.random(50, seed=rng), np.array([[0.0, 1.0, 0.0, 0.0]])]
+    )
+    _assert_same_answers(points, queries, k)
+    # A key tells duplicates apart: then only equal keys are interchangeable.
+    key = rng.integers(0, 2, size=len(points)).astype(float)
+    _assert_same_answers(points, queries, k, key)
+
+
+def test_tree_index_on_identical_points():
+    points = np.tile([[0.5, 0.5, 0.5, 0.5]], (50, 1))
+    queries = quaternion.random(20, seed=1)
+    for k in (1, 7, 50):
+        _assert_same_answers(points, queries, k)
+
+
+def test_tree_index_validates_like_nearest_index():
+    tree = neighbours.TreeIndex(quaternion.random(5, seed=0))
+    with pytest.raises(ValueError, match="between 1 and 5"):
+        tree.query(quaternion.random(2, seed=1), k=6)
+    with pytest.raises(ValueError, match="at least one point"):
+        neighbours.TreeIndex(np.zeros((0, 4)))
+    idx, ang = tree.query(np.zeros((0, 4)), k=3)
+    assert idx.shape == ang.shape == (0, 3)
+
+
+@pytest.mark.shared_data
+def test_tree_index_answers_as_the_cktree_does_on_a_real_take():
+    """Every joint of a real capture: the take's rotations as points, the same turned a little
+    as queries (the local boundary's exemplars and a take's frames)."""
+    from mocap_clean import read_motion
+
+    motion = read_motion(shared_file("bvh", "cmu_01_01.bvh"))
+    rng = np.random.default_rng(0)
+    for j in range(motion.quaternions.shape[1]):
+        q = motion.quaternions[:, j][motion.valid[:, j]]
+        points = quaternion.align_hemisphere(q[::2], quaternion.mean(q))
+        turn = quaternion.exp_map(np.radians(2.0) * rng.normal(size=(len(q), 3)))
+        queries = np.concatenate([q[1::2], quaternion.multiply(turn, q)[::7]])
+        key = rng.random(len(points)).round(1)
+        _assert_same_answers(points, queries, 1, key)
+        _assert_same_answers(points, queries[::5], 32, key)

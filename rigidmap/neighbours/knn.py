@@ -1,0 +1,358 @@
+"""Compiled k-nearest search on unit quaternions: :class:`TreeIndex`, the drop-in of
+:class:`~rigidmap.neighbours.NearestIndex` for the local boundary's test and correction.
+
+:class:`~rigidmap.neighbours.NearestIndex` answers through scipy's cKDTree, some microseconds per
+query and per call; the local boundary asks for one neighbour of every query and for ``k`` of a
+few, in many small batches. :class:`TreeIndex` answers the same questions from the k-d tree of
+:func:`rigidmap.neighbours.kernels.tree_build` (principal frame, tight boxes) in compiled code.
+
+**The same answers, bit for bit.** The points and the queries are normalised by the same
+:func:`rigidmap.quaternion.as_unit_rows`; the chord is ``√Σ(p − x)²`` summed left to right as
+cKDTree sums it; the angle is ``4·asin(chord/2)`` by the same numpy expression. Where the answer
+is not unique (two different points at exactly the same distance, where cKDTree's order follows
+its own tree) and where the ``k``-th chord reaches ``√2`` (``p`` and ``−p`` could both be among the
+``k``), the row is answered by the :class:`~rigidmap.neighbours.NearestIndex` itself. Points
+identical in coordinates and in ``key`` (e.g. held frames of a joint, with their interior radius)
+are **interchangeable**: they are searched once, and which of them is returned can differ from
+cKDTree's choice (nothing computed from a point's coordinates and key can tell them apart).
+
+Quaternions are ``(n, 4)`` arrays, scalar first, any sign; angles are radians.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rigidmap import quaternion
+from rigidmap.neighbours.kernels import exact_tree
+from rigidmap.neighbours.reference import NearestIndex
+
+__all__ = ["KnnWork", "TreeIndex", "knn_one", "tree_knn", "unit_rows"]
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+_EXACT = {"error_model": "numpy", "cache": True}
+
+_SQRT2 = math.sqrt(2.0)
+
+#: Absolute slack (chord units) on the pruning bound, as in :func:`kernels.tree_nearest`: covers
+#: the rounding of the rotated coordinates, so a pruned subtree never holds one of the k nearest.
+_PRUNE_SLACK = 1e-13
+
+
+@nb.njit(inline="always", **_EXACT)
+def _box_lb2(lo, hi, k, y0, y1, y2, y3):  # pragma: no cover - compiled
+    g0 = max(lo[k, 0] - y0, y0 - hi[k, 0], 0.0)
+    g1 = max(lo[k, 1] - y1, y1 - hi[k, 1], 0.0)
+    g2 = max(lo[k, 2] - y2, y2 - hi[k, 2], 0.0)
+    g3 = max(lo[k, 3] - y3, y3 - hi[k, 3], 0.0)
+    return g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3
+
+
+@nb.njit(inline="always", **_EXACT)
+def _offer(bd, bi, bu, m, kk, d2, p, u):  # pragma: no cover - compiled
+    """Offer point ``p`` (of group ``u``) at ``d2`` to the ascending buffers ``bd``/``bi``/``bu``
+    holding ``m`` entries (at most ``kk``), ordered by ``(d2, index)``.
+
+    Returns ``(m, taken, tie)``: the new count, whether ``p`` entered, and whether an entry of
+    another group at the same ``d2`` was met. The buffer is sorted, so the first copy of a group
+    offered at a ``d2`` already held by another group always meets it.
+    """
+    tie = False
+    if m == kk:
+        if d2 > bd[kk - 1]:
+            return m, False, False
+        if d2 == bd[kk - 1]:
+            tie = bu[kk - 1] != u
+            if p > bi[kk - 1]:
+                return m, False, tie
+    pos = m if m < kk else kk - 1
+    while pos > 0 and bd[pos - 1] >= d2:
+        if bd[pos - 1] == d2:
+            if bu[pos - 1] != u:
+                tie = True
+            if bi[pos - 1] < p:
+                break
+        if pos < kk:
+            bd[pos] = bd[pos - 1]
+            bi[pos] = bi[pos - 1]
+            bu[pos] = bu[pos - 1]
+        pos -= 1
+    bd[pos] = d2
+    bi[pos] = p
+    bu[pos] = u
+    return (m + 1 if m < kk else m), True, tie
+
+
+@nb.njit(**_EXACT)
+def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
+    """The ``kk`` nearest of ``±points`` to the unit query ``q`` (4,), by ``tree`` (the tuple
+    :attr:`TreeIndex.kernel_args`), into ``work`` (a :class:`KnnWork`'s arrays): squared chords
+    ``bd[:kk]`` ascending, indices ``bi[:kk]`` (``i`` for ``+points[i]``, ``M + i`` for
+    ``−points[i]``), ordered by ``(d², index)``.
+
+    ``bound2``: a squared chord known to hold ``kk`` points (e.g. the farthest of the previous
+    query's answer, measured from ``q``), or inf. Returns True when the answer holds a tie: two
+    points of different groups at exactly the same ``d²`` up to the ``kk``-th (every point up to
+    the ``kk``-th is visited, the pruning bound being larger, so no tie goes unseen).
+    """
+    rot, upts, order, lo, hi, child, start, stop, gptr, gmem, m_pts = tree
+    bd, bi, bu, stack, lbs = work
+    x0, x1, x2, x3 = q[0], q[1], q[2], q[3]
+    r0 = rot[0, 0] * x0 + rot[0, 1] * x1 + rot[0, 2] * x2 + rot[0, 3] * x3
+    r1 = rot[1, 0] * x0 + rot[1, 1] * x1 + rot[1, 2] * x2 + rot[1, 3] * x3
+    r2 = rot[2, 0] * x0 + rot[2, 1] * x1 + rot[2, 2] * x2 + rot[2, 3] * x3
+    r3 = rot[3, 0] * x0 + rot[3, 1] * x1 + rot[3, 2] * x2 + rot[3, 3] * x3
+    n_groups = gptr.shape[0] - 1
+    m = 0
+    bound = (math.sqrt(bound2) + _PRUNE_SLACK) ** 2
+    tie_d2 = np.inf  # the smallest d² held by two groups
+    for sgn in (1.0, -1.0):
+        # −x: negated exactly, in both frames (the rotation is linear)
+        q0, q1, q2, q3 = sgn * x0, sgn * x1, sgn * x2, sgn * x3
+        y0, y1, y2, y3 = sgn * r0, sgn * r1, sgn * r2, sgn * r3
+        off = 0 if sgn > 0.0 else m_pts
+        goff = 0 if sgn > 0.0 else n_groups
+        stack[0] = 0
+        lbs[0] = _box_lb2(lo, hi, 0, y0, y1, y2, y3)
+        top = 1
+        while top > 0:
+            top -= 1
+            k = stack[top]
+            if lbs[top] > bound:
+                continue
+            c = child[k]
+            if c < 0:
+                for t in range(start[k], stop[k]):
+                    e0 = upts[t, 0] - q0
+                    e1 = upts[t, 1] - q1
+                    e2 = upts[t, 2] - q2
+                    e3 = upts[t, 3] - q3
+                    d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                    if m == kk and d2 > bd[kk - 1]:
+                        continue
+                    g = order[t]
+                    for s in range(gptr[g], gptr[g + 1]):
+                        m, taken, tie = _offer(bd, bi, bu, m, kk, d2, gmem[s] + off, g + goff)
+                        if tie:
+                            tie_d2 = min(tie_d2, d2)
+                        if not taken:
+                            break  # the group's later members have larger indices
+                if m == kk:
+                    bound = min(bound, (math.sqrt(bd[kk - 1]) + _PRUNE_SLACK) ** 2)
+                continue
+            # Near child last on the stack (visited first): the one whose box is closer.
+            la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
+            lb = _box_lb2(lo, hi, c + 1, y0, y1, y2, y3)
+            if la <= lb:
+                if lb <= bound:
+                    stack[top] = c + 1
+                    lbs[top] = lb
+                    top += 1
+                if la <= bound:
+                    stack[top] = c
+                    lbs[top] = la
+                    top += 1
+            else:
+                if la <= bound:
+                    stack[top] = c
+                    lbs[top] = la
+                    top += 1
+                if lb <= bound:
+                    stack[top] = c + 1
+                    lbs[top] = lb
+                    top += 1
+    return tie_d2 <= bd[kk - 1]
+
+
+@nb.njit(inline="always", **_EXACT)
+def _chord2_to(q, pts, p, m_pts):  # pragma: no cover - compiled
+    """Squared chord from ``q`` to ``±pts`` row ``p`` (``p ≥ M``: ``−pts[p − M]``), summed as
+    :func:`knn_one` sums it."""
+    if p < m_pts:
+        e0, e1, e2, e3 = pts[p, 0] - q[0], pts[p, 1] - q[1], pts[p, 2] - q[2], pts[p, 3] - q[3]
+    else:
+        r = p - m_pts
+        e0, e1 = -pts[r, 0] - q[0], -pts[r, 1] - q[1]
+        e2, e3 = -pts[r, 2] - q[2], -pts[r, 3] - q[3]
+    return e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+
+
+@nb.njit(**_EXACT)
+def previous_bound(q, pts, bi, kk, m_pts):  # pragma: no cover - compiled
+    """The largest squared chord from ``q`` to the ``kk`` points ``bi[:kk]`` (an answer of
+    :func:`knn_one`): ``kk`` distinct points lie within it."""
+    b = 0.0
+    for t in range(kk):
+        b = max(b, _chord2_to(q, pts, bi[t], m_pts))
+    return b
+
+
+@nb.njit(**_EXACT)
+def tree_knn(x, kk, pts, tree, work, idx, chord, ties):  # pragma: no cover - compiled
+    """:func:`knn_one` for every row of ``x`` (n, 4) into ``idx`` (n, kk) int64, ``chord``
+    (n, kk) (``√d²``) and ``ties`` (n,) bool. ``pts``: the points (the tree's frame); each query
+    is bounded by the previous one's answer (consecutive rows of a take are close)."""
+    n = x.shape[0]
+    bi = work[1]
+    for j in range(n):
+        bound2 = np.inf if j == 0 else previous_bound(x[j], pts, bi, kk, pts.shape[0])
+        ties[j] = knn_one(x[j], kk, bound2, tree, work)
+        bd = work[0]
+        for t in range(kk):
+            idx[j, t] = bi[t]
+            chord[j, t] = math.sqrt(bd[t])
+
+
+@nb.njit(**_EXACT)
+def unit_rows(x, out):  # pragma: no cover - compiled
+    """``out = x / ‖x‖`` row by row, rounded as :func:`rigidmap.quaternion.normalize` rounds it
+    (the squares summed left to right, as numpy's norm sums four of them)."""
+    for r in range(x.shape[0]):
+        s = x[r, 0] * x[r, 0] + x[r, 1] * x[r, 1] + x[r, 2] * x[r, 2] + x[r, 3] * x[r, 3]
+        nrm = math.sqrt(s)
+        for c in range(4):
+            out[r, c] = x[r, c] / nrm
+
+
+class KnnWork:
+    """Work buffers of :func:`knn_one` for up to ``kk`` neighbours: ``arrays`` is the tuple
+    ``(bd, bi, bu, stack, lbs)`` it takes."""
+
+    def __init__(self, kk: int) -> None:
+        self.kk = kk
+        self.arrays = (
+            np.empty(kk),
+            np.zeros(kk, dtype=np.int64),
+            np.zeros(kk, dtype=np.int64),
+            np.empty(256, dtype=np.int64),
+            np.empty(256),
+        )
+
+
+def _groups(pts: Array, key: Array | None) -> tuple[Array, IntArray, IntArray]:
+    """Rows identical in coordinates and key: one representative point each, and the members of
+    each (CSR, ascending indices)."""
+    table = pts if key is None else np.column_stack([pts, key])
+    _, first, inverse = np.unique(table, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    # Groups in order of their first member, so that a set without duplicates keeps its order.
+    rank = np.empty(first.size, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    gid = rank[inverse]
+    members = np.argsort(gid, kind="stable").astype(np.int64)
+    ptr = np.zeros(first.size + 1, dtype=np.int64)
+    np.cumsum(np.bincount(gid, minlength=first.size), out=ptr[1:])
+    return np.ascontiguousarray(pts[np.sort(first)]), ptr, members
+
+
+class TreeIndex:
+    """Antipodal-aware nearest-point search over a fixed set of unit quaternions, compiled.
+
+    The answers of :class:`~rigidmap.neighbours.NearestIndex` on the same points, bit for bit
+    (see the module docstring): rows whose answer is not unique are answered by that index
+    itself, built on first need.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 4)
+        Unit quaternions (normalised here, as :class:`~rigidmap.neighbours.NearestIndex` does),
+        N ≥ 1.
+    key : array_like, shape (N,), optional
+        Points identical in coordinates and key are interchangeable (default: coordinates alone).
+    reference : NearestIndex, optional
+        The cKDTree index over the same ``points``, when already built.
+    """
+
+    def __init__(
+        self,
+        points: ArrayLike,
+        key: ArrayLike | None = None,
+        reference: NearestIndex | None = None,
+    ) -> None:
+        pts = quaternion.as_unit_rows(points, "points")
+        if pts.shape[0] == 0:
+            raise ValueError("Expected at least one point to search, got 0.")
+        self.points: Array = pts
+        self._key = None if key is None else np.asarray(key, dtype=np.float64).reshape(-1)
+        self._given = points
+        self._reference = reference
+        self._args: tuple[np.ndarray | int, ...] | None = None
+        self._work: dict[int, KnnWork] = {}
+
+    def __len__(self) -> int:
+        return self.points.shape[0]
+
+    @property
+    def kernel_args(self) -> tuple[np.ndarray | int, ...]:
+        """The ``tree`` argument of :func:`knn_one` (built on first use): the k-d tree of the
+        groups' representatives, their members, and the number of points."""
+        if self._args is None:
+            reps, ptr, members = _groups(self.points, self._key)
+            rot, _, upts, order, lo, hi, child, start, stop = exact_tree(reps, truncate=False)
+            self._args = (rot, upts, order, lo, hi, child, start, stop, ptr, members, len(self))
+        return self._args
+
+    def work(self, kk: int) -> KnnWork:
+        """Work buffers for ``kk`` neighbours (kept, so that repeated calls allocate nothing)."""
+        if kk not in self._work:
+            self._work[kk] = KnnWork(kk)
+        return self._work[kk]
+
+    @property
+    def reference(self) -> NearestIndex:
+        """The :class:`~rigidmap.neighbours.NearestIndex` over the same points (built on first
+        use): it answers the rows whose answer is not unique."""
+        if self._reference is None:
+            self._reference = NearestIndex(self._given)
+        return self._reference
+
+    def query(self, queries: ArrayLike, k: int = 1) -> tuple[IntArray, Array]:
+        """The ``k`` nearest points of every query, by rotation angle.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, 4)
+            Unit quaternions of any sign (normalised here).
+        k : int
+            Number of neighbours, ``1 ≤ k ≤ N``.
+
+        Returns
+        -------
+        indices : ndarray of int, shape (n,) if k == 1 else (n, k)
+            Row indices into ``points``, nearest first, distinct within a row.
+        angles : ndarray, shape like ``indices``
+            Rotation angles ``4·asin(chord/2)`` in radians, ascending within a row.
+        """
+        q = quaternion.as_unit_rows(queries, "queries")
+        n_points = self.points.shape[0]
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 1 <= k <= n_points:
+            raise ValueError(
+                f"Expected `k` between 1 and {n_points} (the number of points), got {k!r}."
+            )
+        k = int(k)
+        n = q.shape[0]
+        idx = np.empty((n, k), dtype=np.int64)
+        dist = np.empty((n, k))
+        tie = np.zeros(n, dtype=bool)
+        if n:
+            tree_knn(q, k, self.points, self.kernel_args, self.work(k).arrays, idx, dist, tie)
+        idx = (idx % n_points).astype(np.intp)
+        angles = 4.0 * np.arcsin(np.clip(dist / 2.0, 0.0, 1.0))
+        if k > 1 and n:
+            # As NearestIndex: p and −p can both be among the k nearest only when the k-th chord
+            # reaches √2; the reference answers those rare rows (by brute force).
+            tie |= dist[:, -1] >= _SQRT2 - 1e-12
+        rows = np.flatnonzero(tie)
+        if rows.size:
+            # The queries as given: the reference normalises them itself.
+            ri, ra = self.reference.query(np.asarray(queries, dtype=np.float64)[rows], k)
+            idx[rows], angles[rows] = ri.reshape(rows.size, k), ra.reshape(rows.size, k)
+        if k == 1:
+            return idx[:, 0], angles[:, 0]
+        return idx, angles
