@@ -14,7 +14,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["hull_distances", "min_norm_point", "tangent_rows", "wolfe"]
+__all__ = ["hull_distances", "min_norm_point", "tangent_rows", "wolfe", "wolfe_into"]
 
 Array = NDArray[np.float64]
 
@@ -22,8 +22,9 @@ _JIT = {"cache": True, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
-def _affine_minimiser(P, S, m, mu):  # pragma: no cover - compiled
-    """Weights ``mu[:m]`` (sum 1) of the minimum-norm point of the affine hull of ``P[S[:m]]``.
+def _affine_minimiser(P, S, m, mu, G):  # pragma: no cover - compiled
+    """Weights ``mu[:m]`` (sum 1) of the minimum-norm point of the affine hull of ``P[S[:m]]``;
+    ``G`` (4, 5) is work space.
 
     Returns False when the points are (numerically) affinely dependent.
     """
@@ -31,14 +32,16 @@ def _affine_minimiser(P, S, m, mu):  # pragma: no cover - compiled
         mu[0] = 1.0
         return True
     d = m - 1
-    G = np.empty((4, 5))
-    p0 = P[S[0]]
+    s0 = S[0]
+    p00, p01, p02 = P[s0, 0], P[s0, 1], P[s0, 2]
     for a in range(d):
-        qa = P[S[a + 1]] - p0
+        sa = S[a + 1]
+        qa0, qa1, qa2 = P[sa, 0] - p00, P[sa, 1] - p01, P[sa, 2] - p02
         for b in range(d):
-            qb = P[S[b + 1]] - p0
-            G[a, b] = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2]
-        G[a, d] = -(qa[0] * p0[0] + qa[1] * p0[1] + qa[2] * p0[2])
+            sb = S[b + 1]
+            qb0, qb1, qb2 = P[sb, 0] - p00, P[sb, 1] - p01, P[sb, 2] - p02
+            G[a, b] = qa0 * qb0 + qa1 * qb1 + qa2 * qb2
+        G[a, d] = -(qa0 * p00 + qa1 * p01 + qa2 * p02)
     scale = 0.0
     for a in range(d):
         scale += G[a, a]
@@ -72,13 +75,13 @@ def _affine_minimiser(P, S, m, mu):  # pragma: no cover - compiled
 
 
 @nb.njit(**_JIT)
-def _minor_cycles(P, S, lam, mu, m):  # pragma: no cover - compiled
+def _minor_cycles(P, S, lam, mu, m, G):  # pragma: no cover - compiled
     """Wolfe's minor cycles on the corral ``S[:m]`` with weights ``lam[:m]``: while the affine
     minimiser leaves the simplex, step to its boundary and drop the points whose weight vanished.
     Returns the new corral size and whether the corral became affinely dependent (the optimum is
     reached up to rounding; the newest point was dropped)."""
     for _minor in range(8):
-        if not _affine_minimiser(P, S, m, mu):
+        if not _affine_minimiser(P, S, m, mu, G):
             # The new point is affinely dependent on the corral: the optimum is reached up to
             # rounding. Drop it and stop.
             return m - 1, True
@@ -114,17 +117,9 @@ def _minor_cycles(P, S, lam, mu, m):  # pragma: no cover - compiled
 
 
 @nb.njit(**_JIT)
-def wolfe(P, out):  # pragma: no cover - compiled
-    """Minimum-norm point of the convex hull of the rows of ``P`` (K, 3), written to ``out`` (3,).
-
-    Wolfe (1976): keep a corral ``S`` (affinely independent, at most 4 points in 3-D) whose affine
-    minimiser lies in its relative interior; add the point most violating the optimality condition
-    ``x·p ≥ x·x``; when the affine minimiser leaves the simplex, step to its boundary and drop the
-    points whose weight vanished. Finite and exact up to rounding; iteration caps guard against
-    cycling on degenerate input (then the current point, already within rounding of the optimum
-    in practice, is returned). Returns the squared norm.
-    """
-    K = P.shape[0]
+def wolfe_into(P, K, out, S, lam, mu, G):  # pragma: no cover - compiled
+    """:func:`wolfe` on the first ``K`` rows of ``P`` with work space ``S`` (5,) int64, ``lam``,
+    ``mu`` (5,) and ``G`` (4, 5): the same arithmetic, nothing allocated (for the hot loops)."""
     best = 0
     bn = np.inf
     maxn = 0.0
@@ -135,9 +130,9 @@ def wolfe(P, out):  # pragma: no cover - compiled
             best = j
         if nj > maxn:
             maxn = nj
-    S = np.empty(5, np.int64)
-    lam = np.zeros(5)
-    mu = np.zeros(5)
+    for i in range(5):
+        lam[i] = 0.0
+        mu[i] = 0.0
     S[0] = best
     lam[0] = 1.0
     m = 1
@@ -167,7 +162,7 @@ def wolfe(P, out):  # pragma: no cover - compiled
         S[m] = jb
         lam[m] = 0.0
         m += 1
-        m, stalled = _minor_cycles(P, S, lam, mu, m)
+        m, stalled = _minor_cycles(P, S, lam, mu, m, G)
         x0 = 0.0
         x1 = 0.0
         x2 = 0.0
@@ -181,6 +176,22 @@ def wolfe(P, out):  # pragma: no cover - compiled
     out[1] = x1
     out[2] = x2
     return x0 * x0 + x1 * x1 + x2 * x2
+
+
+@nb.njit(**_JIT)
+def wolfe(P, out):  # pragma: no cover - compiled
+    """Minimum-norm point of the convex hull of the rows of ``P`` (K, 3), written to ``out`` (3,).
+
+    Wolfe (1976): keep a corral ``S`` (affinely independent, at most 4 points in 3-D) whose affine
+    minimiser lies in its relative interior; add the point most violating the optimality condition
+    ``x·p ≥ x·x``; when the affine minimiser leaves the simplex, step to its boundary and drop the
+    points whose weight vanished. Finite and exact up to rounding; iteration caps guard against
+    cycling on degenerate input (then the current point, already within rounding of the optimum
+    in practice, is returned). Returns the squared norm.
+    """
+    return wolfe_into(
+        P, P.shape[0], out, np.empty(5, np.int64), np.zeros(5), np.zeros(5), np.empty((4, 5))
+    )
 
 
 @nb.njit(**_JIT)
@@ -216,9 +227,10 @@ def hull_distances(X, E, idx, vec):  # pragma: no cover - compiled
     P = np.empty((k, 3))
     out3 = np.empty(3)
     dist = np.empty(n)
+    S, lam, mu, G = np.empty(5, np.int64), np.zeros(5), np.zeros(5), np.empty((4, 5))
     for r in range(n):
         tangent_rows(X[r], E, idx[r], P)
-        dist[r] = math.sqrt(wolfe(P, out3))
+        dist[r] = math.sqrt(wolfe_into(P, k, out3, S, lam, mu, G))
         vec[r, 0] = out3[0]
         vec[r, 1] = out3[1]
         vec[r, 2] = out3[2]
@@ -227,11 +239,12 @@ def hull_distances(X, E, idx, vec):  # pragma: no cover - compiled
 
 @nb.njit(**_JIT)
 def _wolfe_rows(P, vec):  # pragma: no cover - compiled
-    n = P.shape[0]
+    n, k = P.shape[0], P.shape[1]
     out3 = np.empty(3)
     dist = np.empty(n)
+    S, lam, mu, G = np.empty(5, np.int64), np.zeros(5), np.zeros(5), np.empty((4, 5))
     for r in range(n):
-        dist[r] = math.sqrt(wolfe(P[r], out3))
+        dist[r] = math.sqrt(wolfe_into(P[r], k, out3, S, lam, mu, G))
         vec[r, 0] = out3[0]
         vec[r, 1] = out3[1]
         vec[r, 2] = out3[2]

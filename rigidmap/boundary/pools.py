@@ -50,10 +50,13 @@ class Pool(NamedTuple):
     members: NDArray[np.int32]
     #: shape (m,): angle of each centre's farthest member (inf: the pool holds every point).
     reach: Array
+    #: shape (m, P): a lower bound of the chord from each member to its centre and to every later
+    #: member's (so a search stops once the rest are provably too far; see :func:`_k_smallest`).
+    lower: NDArray[np.float32]
 
     def take(self, rows: ArrayLike) -> Pool:
         """The pools of ``rows`` only."""
-        return Pool(self.centres[rows], self.members[rows], self.reach[rows])
+        return Pool(self.centres[rows], self.members[rows], self.reach[rows], self.lower[rows])
 
 
 class Shell(NamedTuple):
@@ -89,6 +92,7 @@ class LazyPools:
         # Rows not built yet are never read: every lookup goes through :meth:`get` first.
         self.members = np.empty((n, self.size), dtype=np.int32)
         self.reach = np.empty(n)
+        self.lower = np.empty((n, self.size), dtype=np.float32)
         self.built = np.zeros(n, dtype=bool)
 
     def get(self, rows: ArrayLike | None = None) -> Pool:
@@ -104,8 +108,9 @@ class LazyPools:
             self.members[need] = idx.reshape(need.size, p)
             # A pool of every point is always exact.
             self.reach[need] = np.inf if p == len(self.index) else ang.reshape(need.size, p)[:, -1]
+            _member_bounds(self.centres, need, self.index.points, self.members, self.lower)
             self.built[need] = True
-        return Pool(self.centres, self.members, self.reach)
+        return Pool(self.centres, self.members, self.reach, self.lower)
 
 
 @nb.njit(**_JIT)
@@ -124,13 +129,43 @@ def angle_of_chord2(c2):  # pragma: no cover - compiled
     return 4.0 * math.asin(min(math.sqrt(c2) * 0.5, 1.0))
 
 
+#: Chord (absolute) by which the early stop of :func:`_k_smallest` over-covers the rounding of
+#: the chords (about 1e-16 each) and of the float32 bounds (rounded down).
+_STOP_MARGIN = 1e-9
+
+
 @nb.njit(**_JIT)
-def _k_smallest(y, E, members, kk, best, idx):  # pragma: no cover - compiled
+def _member_bounds(C, rows, E, members, lower):  # pragma: no cover - compiled
+    """``lower[r, j]``: the chord from ``C[r]`` to ``E[members[r, j]]``, rounded down to float32,
+    and no more than that of any later member of the row, for each ``r`` in ``rows``."""
+    for t in range(rows.shape[0]):
+        r = rows[t]
+        run = np.inf
+        for j in range(members.shape[1] - 1, -1, -1):
+            c = math.sqrt(chord2(C[r], E[members[r, j]]))
+            f = np.float32(c)
+            if f > c:
+                f = np.nextafter(f, np.float32(-np.inf))
+            run = min(run, f)
+            lower[r, j] = run
+
+
+@nb.njit(**_JIT)
+def _k_smallest(y, E, members, lower, kk, best, idx, gap):  # pragma: no cover - compiled
     """The ``kk`` points ``E[members]`` nearest ``y``: squared chords into ``best[:kk]``
     (ascending) and their indices into ``idx[:kk]``, by insertion into a sorted buffer (members
-    are sorted by distance to their centre, so late candidates rarely enter)."""
+    are sorted by distance to their centre, so late candidates rarely enter).
+
+    ``gap``: the chord from ``y`` to the pool's centre. Once the buffer is full, the scan stops
+    at the first member whose ``lower`` bound exceeds ``gap`` plus the ``kk``-th chord: by the
+    triangle inequality (the antipodal-aware chord is a metric) it and every later member lie
+    farther than the ``kk``-th, so none of them would enter; the result is the full scan's.
+    """
     m = 0
+    stop = np.inf
     for j in range(members.shape[0]):
+        if lower[j] > stop:
+            break
         c2 = chord2(y, E[members[j]])
         if m == kk and c2 >= best[kk - 1]:
             continue
@@ -144,24 +179,27 @@ def _k_smallest(y, E, members, kk, best, idx):  # pragma: no cover - compiled
         idx[pos] = members[j]
         if m < kk:
             m += 1
+        if m == kk:
+            stop = gap + math.sqrt(best[kk - 1]) + _STOP_MARGIN
 
 
 @nb.njit(**_JIT)
-def k_nearest_in_pool(y, centre, members, reach, E, kk, best, idx):  # pragma: no cover
+def k_nearest_in_pool(y, centre, members, reach, lower, E, kk, best, idx):  # pragma: no cover
     """The ``kk`` nearest of ``y`` among ``E[members]`` into ``best``/``idx`` (see
     :func:`_k_smallest`); True when the triangle inequality proves them the true ``kk`` nearest
     of ``E``."""
-    _k_smallest(y, E, members, kk, best, idx)
-    return angle_of_chord2(best[kk - 1]) <= reach - angle_of_chord2(chord2(y, centre))
+    g2 = chord2(y, centre)
+    _k_smallest(y, E, members, lower, kk, best, idx, math.sqrt(g2))
+    return angle_of_chord2(best[kk - 1]) <= reach - angle_of_chord2(g2)
 
 
 @nb.njit(**_JIT)
-def _pool_knn(X, rows, C, members, R, E, k, out, certified):  # pragma: no cover - compiled
+def _pool_knn(X, rows, C, members, R, L, E, k, out, certified):  # pragma: no cover - compiled
     best = np.empty(k)
     idx = np.empty(k, np.int64)
     for r in range(X.shape[0]):
         i = rows[r]
-        certified[r] = k_nearest_in_pool(X[r], C[i], members[i], R[i], E, k, best, idx)
+        certified[r] = k_nearest_in_pool(X[r], C[i], members[i], R[i], L[i], E, k, best, idx)
         out[r, :] = idx
 
 
@@ -181,7 +219,7 @@ def pooled_knn(
     out = np.empty((n, k), dtype=np.int64)
     ok = np.empty(n, dtype=bool)
     rows = np.ascontiguousarray(rows, dtype=np.int64)
-    _pool_knn(x, rows, pool.centres, pool.members, pool.reach, points, k, out, ok)
+    _pool_knn(x, rows, pool.centres, pool.members, pool.reach, pool.lower, points, k, out, ok)
     return out, ok
 
 

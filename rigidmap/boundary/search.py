@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigidmap import quaternion as quat
-from rigidmap.boundary.hull import tangent_rows, wolfe
+from rigidmap.boundary.hull import tangent_rows, wolfe_into
 from rigidmap.boundary.pools import Pool, angle_of_chord2, k_nearest_in_pool
 from rigidmap.correction import dichotomic
 
@@ -327,7 +327,7 @@ def _slerp_rows(X, T, theta, rows, u, out):  # pragma: no cover - compiled
 
 @nb.njit(**_JIT)
 def _pool_eval(
-    y, centre, members, R, E, radius, cover, k, eps, best, idx, P3, out3
+    y, centre, members, R, lower, E, radius, cover, k, eps, best, idx, P3, out3, work
 ):  # pragma: no cover
     """Landing-test margin ``f = distance − eps`` of ``y`` from a pool of candidate neighbours.
 
@@ -335,7 +335,7 @@ def _pool_eval(
     radius, the nearest-exemplar angle − eps beyond the cover radius, else the hull distance − eps.
     """
     kk = min(k, members.shape[0])
-    if not k_nearest_in_pool(y, centre, members, R, E, kk, best, idx):
+    if not k_nearest_in_pool(y, centre, members, R, lower, E, kk, best, idx):
         return 0.0, False
     a1 = angle_of_chord2(best[0])
     if a1 <= radius[idx[0]] + 1e-12:
@@ -343,17 +343,19 @@ def _pool_eval(
     if a1 > cover:
         return a1 - eps, True
     tangent_rows(y, E, idx[:kk], P3)
-    return math.sqrt(wolfe(P3[:kk], out3)) - eps, True
+    S, lam, mu, G = work
+    return math.sqrt(wolfe_into(P3, kk, out3, S, lam, mu, G)) - eps, True
 
 
 @nb.njit(**_JIT)
-def _pool_eval_rows(Y, rows, C, members, R, E, radius, cover, k, eps, f, ok):  # pragma: no cover
+def _pool_eval_rows(Y, rows, C, members, R, L, E, radius, cover, k, eps, f, ok):  # pragma: no cover
     best = np.empty(k)
     idx = np.empty(k, np.int64)
     P3 = np.empty((k, 3))
     out3 = np.empty(3)
+    work = (np.empty(5, np.int64), np.zeros(5), np.zeros(5), np.empty((4, 5)))
     for j in range(Y.shape[0]):
         r = rows[j]
         f[j], ok[j] = _pool_eval(
-            Y[j], C[r], members[r], R[r], E, radius, cover, k, eps, best, idx, P3, out3
+            Y[j], C[r], members[r], R[r], L[r], E, radius, cover, k, eps, best, idx, P3, out3, work
         )

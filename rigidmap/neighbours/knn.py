@@ -31,7 +31,15 @@ from rigidmap import quaternion
 from rigidmap.neighbours.kernels import exact_tree
 from rigidmap.neighbours.reference import NearestIndex
 
-__all__ = ["KnnWork", "TreeIndex", "knn_one", "tree_knn", "unit_rows"]
+__all__ = [
+    "KnnWork",
+    "TreeIndex",
+    "knn_one",
+    "nearest_one",
+    "tree_knn",
+    "tree_nearest_rows",
+    "unit_rows",
+]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -210,6 +218,92 @@ def tree_knn(x, kk, pts, tree, work, idx, chord, ties):  # pragma: no cover - co
 
 
 @nb.njit(**_EXACT)
+def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
+    """:func:`knn_one` for one neighbour, leaner: returns ``(d², index, tie)`` (index in
+    ``[0, 2M)``, the smallest of its group; ``tie``: another group lies at the same ``d²``)."""
+    rot, upts, order, lo, hi, child, start, stop, gptr, gmem, m_pts = tree
+    x0, x1, x2, x3 = q[0], q[1], q[2], q[3]
+    r0 = rot[0, 0] * x0 + rot[0, 1] * x1 + rot[0, 2] * x2 + rot[0, 3] * x3
+    r1 = rot[1, 0] * x0 + rot[1, 1] * x1 + rot[1, 2] * x2 + rot[1, 3] * x3
+    r2 = rot[2, 0] * x0 + rot[2, 1] * x1 + rot[2, 2] * x2 + rot[2, 3] * x3
+    r3 = rot[3, 0] * x0 + rot[3, 1] * x1 + rot[3, 2] * x2 + rot[3, 3] * x3
+    n_groups = gptr.shape[0] - 1
+    best = np.inf
+    arg = -1  # group, in [0, 2G)
+    tie_d2 = np.inf
+    bound = (math.sqrt(bound2) + _PRUNE_SLACK) ** 2
+    for sgn in (1.0, -1.0):
+        q0, q1, q2, q3 = sgn * x0, sgn * x1, sgn * x2, sgn * x3
+        y0, y1, y2, y3 = sgn * r0, sgn * r1, sgn * r2, sgn * r3
+        goff = 0 if sgn > 0.0 else n_groups
+        stack[0] = 0
+        lbs[0] = _box_lb2(lo, hi, 0, y0, y1, y2, y3)
+        top = 1
+        while top > 0:
+            top -= 1
+            k = stack[top]
+            if lbs[top] > bound:
+                continue
+            c = child[k]
+            if c < 0:
+                for t in range(start[k], stop[k]):
+                    e0 = upts[t, 0] - q0
+                    e1 = upts[t, 1] - q1
+                    e2 = upts[t, 2] - q2
+                    e3 = upts[t, 3] - q3
+                    d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                    if d2 <= best:
+                        g = order[t] + goff
+                        if d2 == best:
+                            tie_d2 = d2
+                            if g < arg:
+                                arg = g
+                        else:
+                            best = d2
+                            arg = g
+                bound = min(bound, (math.sqrt(best) + _PRUNE_SLACK) ** 2)
+                continue
+            la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
+            lb = _box_lb2(lo, hi, c + 1, y0, y1, y2, y3)
+            if la <= lb:
+                if lb <= bound:
+                    stack[top] = c + 1
+                    lbs[top] = lb
+                    top += 1
+                if la <= bound:
+                    stack[top] = c
+                    lbs[top] = la
+                    top += 1
+            else:
+                if la <= bound:
+                    stack[top] = c
+                    lbs[top] = la
+                    top += 1
+                if lb <= bound:
+                    stack[top] = c + 1
+                    lbs[top] = lb
+                    top += 1
+    g = arg if arg < n_groups else arg - n_groups
+    p = gmem[gptr[g]] + (0 if arg < n_groups else m_pts)
+    return best, p, tie_d2 == best
+
+
+@nb.njit(**_EXACT)
+def tree_nearest_rows(x, pts, tree, idx, chord, ties):  # pragma: no cover - compiled
+    """:func:`nearest_one` for every row of ``x`` (n, 4) into ``idx`` (n,) int64 (in ``[0, 2M)``),
+    ``chord`` (n,) and ``ties`` (n,) bool, each query bounded by the previous one's answer."""
+    stack = np.empty(256, dtype=np.int64)
+    lbs = np.empty(256)
+    m_pts = pts.shape[0]
+    prev = -1
+    for j in range(x.shape[0]):
+        bound2 = np.inf if prev < 0 else _chord2_to(x[j], pts, prev, m_pts)
+        d2, prev, ties[j] = nearest_one(x[j], bound2, tree, stack, lbs)
+        idx[j] = prev
+        chord[j] = math.sqrt(d2)
+
+
+@nb.njit(**_EXACT)
 def unit_rows(x, out):  # pragma: no cover - compiled
     """``out = x / ‖x‖`` row by row, rounded as :func:`rigidmap.quaternion.normalize` rounds it
     (the squares summed left to right, as numpy's norm sums four of them)."""
@@ -340,7 +434,9 @@ class TreeIndex:
         idx = np.empty((n, k), dtype=np.int64)
         dist = np.empty((n, k))
         tie = np.zeros(n, dtype=bool)
-        if n:
+        if n and k == 1:
+            tree_nearest_rows(q, self.points, self.kernel_args, idx[:, 0], dist[:, 0], tie)
+        elif n:
             tree_knn(q, k, self.points, self.kernel_args, self.work(k).arrays, idx, dist, tie)
         idx = (idx % n_points).astype(np.intp)
         angles = 4.0 * np.arcsin(np.clip(dist / 2.0, 0.0, 1.0))
