@@ -62,11 +62,13 @@ class Pool(NamedTuple):
 class Shell(NamedTuple):
     """The boundary shell: the exemplars of small interior radius (about the outer layer)."""
 
-    index: NearestIndex
+    #: The search over ``points``: compiled, with cKDTree's answers indices included (no two
+    #: points are interchangeable, so equal distances go to the cKDTree).
+    index: TreeIndex
     points: Array
     #: Positions of the shell exemplars among all exemplars.
     ids: IntArray
-    #: The compiled search over ``points`` (the same answers as ``index``).
+    #: The same search (the name the test and the correction use).
     search: TreeIndex
 
 
@@ -262,6 +264,7 @@ class Exemplars:
         self._neighbour_pools: dict[int, LazyPools] = {}
         self._shell_pools: LazyPools | None = None
         self._grid: tuple[Any, ...] | None = None
+        self._median_radius: float | None = None
 
     def __len__(self) -> int:
         return self.points.shape[0]
@@ -280,7 +283,9 @@ class Exemplars:
         paper's method uses) answers exactly whenever the nearest is within the median interior
         radius, i.e. for most queries inside the region; the rest go to the KD-tree.
         """
-        rho = float(np.median(self.radius))
+        if self._median_radius is None:
+            self._median_radius = float(np.median(self.radius))
+        rho = self._median_radius
         if rho < self.tuning.grid_min_radius:
             # Sparse trajectories (real takes): the grid would miss for most queries; the tree
             # alone is faster (see docs/tuning.md, section "Local boundary").
@@ -328,8 +333,8 @@ class Exemplars:
             cut = max(self.tuning.shell_fraction * float(np.median(r)), float(r.min()))
             ids = np.flatnonzero(r <= cut)
             pts = self.points[ids]
-            index = NearestIndex(pts)
-            self._shell = Shell(index, pts, ids, TreeIndex(pts, reference=index))
+            index = TreeIndex(pts, key=np.arange(len(ids)))
+            self._shell = Shell(index, pts, ids, index)
         return self._shell
 
     def patch_size(self) -> int:

@@ -192,3 +192,19 @@ def test_tree_index_answers_as_the_cktree_does_on_a_real_take():
         key = rng.random(len(points)).round(1)
         _assert_same_answers(points, queries, 1, key)
         _assert_same_answers(points, queries[::5], 32, key)
+
+
+def test_tree_index_with_distinct_keys_returns_the_cktree_indices():
+    """With no two points interchangeable (a distinct key each), the indices are cKDTree's too,
+    duplicates included (their equal distances go to the cKDTree)."""
+    rng = np.random.default_rng(5)
+    base = quaternion.random(30, seed=rng)
+    points = np.concatenate([base, base[:10], np.repeat(base[10:12], 5, axis=0)])
+    queries = np.concatenate([points, quaternion.random(40, seed=rng)])
+    ref = neighbours.NearestIndex(points)
+    tree = neighbours.TreeIndex(points, key=np.arange(len(points)))
+    for k in (1, 3, 20):
+        i0, a0 = ref.query(queries, k)
+        i1, a1 = tree.query(queries, k)
+        np.testing.assert_array_equal(i1, i0)
+        np.testing.assert_array_equal(a1, a0)
