@@ -63,13 +63,13 @@ class Shell(NamedTuple):
     """The boundary shell: the exemplars of small interior radius (about the outer layer)."""
 
     #: The search over ``points``: compiled, with cKDTree's answers indices included (no two
-    #: points are interchangeable, so equal distances go to the cKDTree).
-    index: TreeIndex
+    #: points are interchangeable, so equal distances go to the cKDTree), or the cKDTree.
+    index: TreeIndex | NearestIndex
     points: Array
     #: Positions of the shell exemplars among all exemplars.
     ids: IntArray
     #: The same search (the name the test and the correction use).
-    search: TreeIndex
+    search: TreeIndex | NearestIndex
 
 
 def build_pool(index: NearestIndex | TreeIndex, centres: Array, size: int) -> Pool:
@@ -228,13 +228,13 @@ def pooled_knn(
 class Exemplars:
     """The exemplars of a fitted boundary, their interior radii and the indexes over them.
 
-    The indexes (KD-trees, bucket grid, pools, boundary shell) are built on first use and not
+    The indexes (k-d trees, bucket grid, pools, boundary shell) are built on first use and not
     saved: they follow from ``points``, ``radius`` and ``tuning``. The test and the correction
-    search with :attr:`search` (compiled); :attr:`index` (scipy's cKDTree, the same answers) is
-    the fit's. Each exemplar's pools are
-    built when a query first reaches that exemplar (:class:`LazyPools`): saving them all (272
-    indices per exemplar) would grow a 9 MB model of 26 local maps on 5,550 frames by 80–160 MB
-    to spare work a take mostly does not need.
+    search with :attr:`search` (compiled, :class:`~rigidmap.neighbours.TreeIndex`); :attr:`index`
+    (scipy's cKDTree, the same answers) is the fit's. Each exemplar's pools are built when a
+    query first reaches that exemplar (:class:`LazyPools`): saving them all (272 indices per
+    exemplar) would grow a 9 MB model of 26 local maps on 5,550 frames by 80–160 MB to spare
+    work a take mostly does not need.
 
     Parameters
     ----------
@@ -245,6 +245,9 @@ class Exemplars:
     tuning : BoundaryTuning
     index : NearestIndex, optional
         An index over ``points`` already built.
+    reference : bool
+        Search with scipy's cKDTree throughout (the reference the compiled search is checked and
+        timed against; the answers are the same).
     """
 
     def __init__(
@@ -253,13 +256,16 @@ class Exemplars:
         radius: Array,
         tuning: BoundaryTuning,
         index: NearestIndex | None = None,
+        reference: bool = False,
     ) -> None:
         self.points = points
         self.radius = radius
         self.tuning = tuning
-        #: The compiled search over ``points`` (built on first use); exemplars identical in
-        #: coordinates and interior radius are interchangeable to the test and the correction.
-        self.search = TreeIndex(points, radius, index)
+        self.reference = reference
+        self._tree = TreeIndex(points, radius, index)
+        #: The search of the test and the correction: compiled (exemplars identical in
+        #: coordinates and interior radius are interchangeable to them), or the cKDTree.
+        self.search: TreeIndex | NearestIndex = self.index if reference else self._tree
         self._shell: Shell | None = None
         self._neighbour_pools: dict[int, LazyPools] = {}
         self._shell_pools: LazyPools | None = None
@@ -272,7 +278,7 @@ class Exemplars:
     @property
     def index(self) -> NearestIndex:
         """cKDTree over ``points`` (built on first use)."""
-        return self.search.reference
+        return self._tree.reference
 
     # ------------------------------------------------------------------------------- all exemplars
 
@@ -334,6 +340,8 @@ class Exemplars:
             ids = np.flatnonzero(r <= cut)
             pts = self.points[ids]
             index = TreeIndex(pts, key=np.arange(len(ids)))
+            if self.reference:
+                index = index.reference
             self._shell = Shell(index, pts, ids, index)
         return self._shell
 

@@ -14,7 +14,8 @@ its own tree) and where the ``k``-th chord reaches ``√2`` (``p`` and ``−p`` 
 ``k``), the row is answered by the :class:`~rigidmap.neighbours.NearestIndex` itself. Points
 identical in coordinates and in ``key`` (e.g. held frames of a joint, with their interior radius)
 are **interchangeable**: they are searched once, and which of them is returned can differ from
-cKDTree's choice (nothing computed from a point's coordinates and key can tell them apart).
+cKDTree's choice (nothing computed from a point's coordinates, as given, and key can tell them
+apart).
 
 Quaternions are ``(n, 4)`` arrays, scalar first, any sign; angles are radians.
 """
@@ -62,30 +63,32 @@ def _box_lb2(lo, hi, k, y0, y1, y2, y3):  # pragma: no cover - compiled
     return g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3
 
 
+#: Relative gap of squared chords within which two different points count as equally near: the
+#: order of cKDTree's sum can round them the other way (a few units in the last place).
+_NEAR = 1e-14
+
+
+@nb.njit(inline="always", **_EXACT)
+def _near(a, b):  # pragma: no cover - compiled
+    """Whether squared chords ``a ≤ b`` are equal up to the rounding of the sum."""
+    return b - a <= _NEAR * b
+
+
 @nb.njit(inline="always", **_EXACT)
 def _offer(bd, bi, bu, m, kk, d2, p, u):  # pragma: no cover - compiled
     """Offer point ``p`` (of group ``u``) at ``d2`` to the ascending buffers ``bd``/``bi``/``bu``
     holding ``m`` entries (at most ``kk``), ordered by ``(d2, index)``.
 
-    Returns ``(m, taken, tie)``: the new count, whether ``p`` entered, and whether an entry of
-    another group at the same ``d2`` was met. The buffer is sorted, so the first copy of a group
-    offered at a ``d2`` already held by another group always meets it.
+    Returns ``(m, taken, out_d2, out_u)``: the new count, whether ``p`` entered, and the entry
+    that left the buffer (``p`` itself when not taken, the evicted one, or ``(inf, −1)``).
     """
-    tie = False
+    if m == kk and (d2 > bd[kk - 1] or (d2 == bd[kk - 1] and p > bi[kk - 1])):
+        return m, False, d2, u
+    out_d2, out_u = np.inf, -1
     if m == kk:
-        if d2 > bd[kk - 1]:
-            return m, False, False
-        if d2 == bd[kk - 1]:
-            tie = bu[kk - 1] != u
-            if p > bi[kk - 1]:
-                return m, False, tie
+        out_d2, out_u = bd[kk - 1], bu[kk - 1]
     pos = m if m < kk else kk - 1
-    while pos > 0 and bd[pos - 1] >= d2:
-        if bd[pos - 1] == d2:
-            if bu[pos - 1] != u:
-                tie = True
-            if bi[pos - 1] < p:
-                break
+    while pos > 0 and (bd[pos - 1] > d2 or (bd[pos - 1] == d2 and bi[pos - 1] > p)):
         if pos < kk:
             bd[pos] = bd[pos - 1]
             bi[pos] = bi[pos - 1]
@@ -94,7 +97,21 @@ def _offer(bd, bi, bu, m, kk, d2, p, u):  # pragma: no cover - compiled
     bd[pos] = d2
     bi[pos] = p
     bu[pos] = u
-    return (m + 1 if m < kk else m), True, tie
+    return (m + 1 if m < kk else m), True, out_d2, out_u
+
+
+@nb.njit(inline="always", **_EXACT)
+def _note_out(r, d2, u):  # pragma: no cover - compiled
+    """Keep in ``r`` (4,) the two smallest ``d2`` of points left out, of two different groups:
+    ``(d1, g1, d2, g2)``."""
+    if u < 0:
+        return
+    if d2 < r[0]:
+        if u != r[1]:
+            r[2], r[3] = r[0], r[1]
+        r[0], r[1] = d2, u
+    elif u != r[1] and d2 < r[2]:
+        r[2], r[3] = d2, u
 
 
 @nb.njit(**_EXACT)
@@ -105,12 +122,13 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
     ``−points[i]``), ordered by ``(d², index)``.
 
     ``bound2``: a squared chord known to hold ``kk`` points (e.g. the farthest of the previous
-    query's answer, measured from ``q``), or inf. Returns True when the answer holds a tie: two
-    points of different groups at exactly the same ``d²`` up to the ``kk``-th (every point up to
-    the ``kk``-th is visited, the pruning bound being larger, so no tie goes unseen).
+    query's answer, measured from ``q``), or inf. Returns True when the answer may not be unique:
+    two points of different groups equally near (up to the rounding of the sum) both in it, or
+    one in it and one left out at the ``kk``-th one's distance. Every point up to a little beyond
+    the ``kk``-th is visited (the pruning bound is larger), so none of those goes unseen.
     """
     rot, upts, order, lo, hi, child, start, stop, gptr, gmem, m_pts = tree
-    bd, bi, bu, stack, lbs = work
+    bd, bi, bu, stack, lbs, out = work
     x0, x1, x2, x3 = q[0], q[1], q[2], q[3]
     r0 = rot[0, 0] * x0 + rot[0, 1] * x1 + rot[0, 2] * x2 + rot[0, 3] * x3
     r1 = rot[1, 0] * x0 + rot[1, 1] * x1 + rot[1, 2] * x2 + rot[1, 3] * x3
@@ -119,7 +137,7 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
     n_groups = gptr.shape[0] - 1
     m = 0
     bound = (math.sqrt(bound2) + _PRUNE_SLACK) ** 2
-    tie_d2 = np.inf  # the smallest d² held by two groups
+    out[0], out[1], out[2], out[3] = np.inf, -1.0, np.inf, -1.0
     for sgn in (1.0, -1.0):
         # −x: negated exactly, in both frames (the rotation is linear)
         q0, q1, q2, q3 = sgn * x0, sgn * x1, sgn * x2, sgn * x3
@@ -142,13 +160,13 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
                     e2 = upts[t, 2] - q2
                     e3 = upts[t, 3] - q3
                     d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
-                    if m == kk and d2 > bd[kk - 1]:
-                        continue
                     g = order[t]
+                    if m == kk and d2 > bd[kk - 1]:
+                        _note_out(out, d2, g + goff)
+                        continue
                     for s in range(gptr[g], gptr[g + 1]):
-                        m, taken, tie = _offer(bd, bi, bu, m, kk, d2, gmem[s] + off, g + goff)
-                        if tie:
-                            tie_d2 = min(tie_d2, d2)
+                        m, taken, od, ou = _offer(bd, bi, bu, m, kk, d2, gmem[s] + off, g + goff)
+                        _note_out(out, od, ou)
                         if not taken:
                             break  # the group's later members have larger indices
                 if m == kk:
@@ -175,7 +193,13 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
                     stack[top] = c + 1
                     lbs[top] = lb
                     top += 1
-    return tie_d2 <= bd[kk - 1]
+    for t in range(1, kk):
+        if bu[t] != bu[t - 1] and _near(bd[t - 1], bd[t]):
+            return True
+    last, gl = bd[kk - 1], bu[kk - 1]
+    if out[1] >= 0 and out[1] != gl and _near(last, out[0]):
+        return True
+    return out[3] >= 0 and out[3] != gl and _near(last, out[2])
 
 
 @nb.njit(inline="always", **_EXACT)
@@ -220,7 +244,8 @@ def tree_knn(x, kk, pts, tree, work, idx, chord, ties):  # pragma: no cover - co
 @nb.njit(**_EXACT)
 def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
     """:func:`knn_one` for one neighbour, leaner: returns ``(d², index, tie)`` (index in
-    ``[0, 2M)``, the smallest of its group; ``tie``: another group lies at the same ``d²``)."""
+    ``[0, 2M)``, the smallest of its group; ``tie``: another group lies as near, up to the
+    rounding of the sum)."""
     rot, upts, order, lo, hi, child, start, stop, gptr, gmem, m_pts = tree
     x0, x1, x2, x3 = q[0], q[1], q[2], q[3]
     r0 = rot[0, 0] * x0 + rot[0, 1] * x1 + rot[0, 2] * x2 + rot[0, 3] * x3
@@ -230,7 +255,7 @@ def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
     n_groups = gptr.shape[0] - 1
     best = np.inf
     arg = -1  # group, in [0, 2G)
-    tie_d2 = np.inf
+    second = np.inf  # the nearest of the other groups
     bound = (math.sqrt(bound2) + _PRUNE_SLACK) ** 2
     for sgn in (1.0, -1.0):
         q0, q1, q2, q3 = sgn * x0, sgn * x1, sgn * x2, sgn * x3
@@ -252,15 +277,14 @@ def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
                     e2 = upts[t, 2] - q2
                     e3 = upts[t, 3] - q3
                     d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
-                    if d2 <= best:
+                    if d2 <= second:
                         g = order[t] + goff
-                        if d2 == best:
-                            tie_d2 = d2
-                            if g < arg:
-                                arg = g
-                        else:
+                        if d2 < best or (d2 == best and g < arg):
+                            second = best
                             best = d2
                             arg = g
+                        else:
+                            second = d2
                 bound = min(bound, (math.sqrt(best) + _PRUNE_SLACK) ** 2)
                 continue
             la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
@@ -285,7 +309,7 @@ def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
                     top += 1
     g = arg if arg < n_groups else arg - n_groups
     p = gmem[gptr[g]] + (0 if arg < n_groups else m_pts)
-    return best, p, tie_d2 == best
+    return best, p, _near(best, second)
 
 
 @nb.njit(**_EXACT)
@@ -316,7 +340,7 @@ def unit_rows(x, out):  # pragma: no cover - compiled
 
 class KnnWork:
     """Work buffers of :func:`knn_one` for up to ``kk`` neighbours: ``arrays`` is the tuple
-    ``(bd, bi, bu, stack, lbs)`` it takes."""
+    ``(bd, bi, bu, stack, lbs, out)`` it takes."""
 
     def __init__(self, kk: int) -> None:
         self.kk = kk
@@ -326,13 +350,15 @@ class KnnWork:
             np.zeros(kk, dtype=np.int64),
             np.empty(256, dtype=np.int64),
             np.empty(256),
+            np.empty(4),
         )
 
 
-def _groups(pts: Array, key: Array | None) -> tuple[Array, IntArray, IntArray]:
-    """Rows identical in coordinates and key: one representative point each, and the members of
-    each (CSR, ascending indices)."""
-    table = pts if key is None else np.column_stack([pts, key])
+def _groups(pts: Array, given: Array, key: Array | None) -> tuple[Array, IntArray, IntArray]:
+    """Rows identical in coordinates as ``given`` (before normalising: two points one rounding
+    apart can normalise alike, and their users read them as given) and in key: one
+    representative of ``pts`` each, and the members of each (CSR, ascending indices)."""
+    table = given if key is None else np.column_stack([given, key])
     _, first, inverse = np.unique(table, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     # Groups in order of their first member, so that a set without duplicates keeps its order.
@@ -387,7 +413,8 @@ class TreeIndex:
         """The ``tree`` argument of :func:`knn_one` (built on first use): the k-d tree of the
         groups' representatives, their members, and the number of points."""
         if self._args is None:
-            reps, ptr, members = _groups(self.points, self._key)
+            given = np.asarray(self._given, dtype=np.float64).reshape(self.points.shape)
+            reps, ptr, members = _groups(self.points, given, self._key)
             rot, _, upts, order, lo, hi, child, start, stop = exact_tree(reps, truncate=False)
             self._args = (rot, upts, order, lo, hi, child, start, stop, ptr, members, len(self))
         return self._args

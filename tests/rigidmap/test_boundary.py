@@ -654,3 +654,65 @@ def test_pools_built_on_demand_equal_pools_built_at_once(cone):
     ref_valid, ref_dist = lb.test(test.quaternions)
     np.testing.assert_array_equal(valid, ref_valid)
     np.testing.assert_array_equal(dist, ref_dist)
+
+
+# ------------------------------------------------------------------ compiled search vs cKDTree
+
+
+def _with_reference_search(lb: LocalBoundary) -> LocalBoundary:
+    """A copy of ``lb`` whose test and correction search with scipy's cKDTree throughout."""
+    ref = LocalBoundary.from_arrays(lb.to_arrays())
+    ref._exemplars = pools.Exemplars(ref.exemplars_, ref.radius_, ref.tuning, reference=True)
+    return ref
+
+
+def _assert_search_changes_nothing(lb: LocalBoundary, x: np.ndarray, n_correct: int) -> None:
+    """The compiled search and the cKDTree give the same test and correction, bit for bit."""
+    fast = LocalBoundary.from_arrays(lb.to_arrays())
+    ref = _with_reference_search(lb)
+    assert isinstance(ref._region().exemplars.search, type(ref._region().exemplars.index))
+    v1, d1 = fast.test(x)
+    v0, d0 = ref.test(x)
+    np.testing.assert_array_equal(v1, v0)
+    np.testing.assert_array_equal(d1, d0)
+    bad = x[~v0][:n_correct]
+    assert len(bad) > 10
+    _assert_same_correction(fast.correct(bad), ref.correct(bad))
+
+
+@pytest.mark.parametrize("which", ["cone", "cone90"])
+def test_compiled_search_equals_the_cktree_on_synthetic_limbs(which, request):
+    _, _, test, lb = request.getfixturevalue(which)
+    x = np.concatenate([test.quaternions, -test.quaternions[:300]])
+    _assert_search_changes_nothing(lb, x, 300)
+
+
+def test_compiled_search_equals_the_cktree_with_held_frames():
+    """Held frames (exact duplicates, interchangeable) and copies one rounding apart (equal
+    distances between different exemplars, answered by the cKDTree)."""
+    take = _take(1500, 60.0, seed=4)
+    held = np.repeat(take[::50], 20, axis=0)
+    nudged = take[::30] * (1.0 + 2.0**-52)
+    lb = LocalBoundary(seed=0).fit(np.concatenate([take, held, nudged]))
+    rng = np.random.default_rng(1)
+    turn = quat.exp_map(np.radians(15.0) * rng.normal(size=(len(take), 3)))
+    x = np.concatenate([take[5::7], quat.multiply(turn, take)[::3], held[::7]])
+    _assert_search_changes_nothing(lb, x, 200)
+
+
+@pytest.mark.shared_data
+def test_compiled_search_equals_the_cktree_on_a_real_take():
+    """Joints of a real capture: a boundary fitted on every other frame, tested on the rest and
+    on the same turned away (a take's frames, and glitches)."""
+    from mocap_clean import read_motion
+    from tests.conftest import shared_file
+
+    motion = read_motion(shared_file("bvh", "cmu_01_01.bvh"))
+    rng = np.random.default_rng(0)
+    for name in ("LeftUpLeg", "LeftFoot", "LFingers"):
+        j = motion.joint_index(name)
+        q = motion.quaternions[:, j][motion.valid[:, j]]
+        lb = LocalBoundary(seed=0, n_calibration=2000).fit(q[::2])
+        turn = quat.exp_map(np.radians(10.0) * rng.normal(size=(len(q), 3)))
+        x = np.concatenate([q[1::2], quat.multiply(turn, q)[::4]])
+        _assert_search_changes_nothing(lb, x, 150)

@@ -117,7 +117,8 @@ def _assert_same_answers(points, queries, k, key=None):
     assert i1.shape == i0.shape and i1.dtype == i0.dtype
     np.testing.assert_array_equal(a1, a0)
     kk = None if key is None else np.asarray(key)
-    assert _interchangeable(ref.points, kk, i0, i1).all()
+    # Interchangeable: equal as given (two points one rounding apart may normalise alike).
+    assert _interchangeable(np.asarray(points, dtype=float), kk, i0, i1).all()
 
 
 @settings(max_examples=40, deadline=None)
