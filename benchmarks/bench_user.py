@@ -17,8 +17,10 @@ command's tree, from ``os.wait4``):
 - hot, in this process: ``ModelSet.load``, the first ``clean()`` after the load, the same
   ``clean()`` again, ``ModelSet.train``;
 - the default method's ``is_valid`` on take-like queries (the take's rotations of every modelled
-  joint, 10 % of them turned 5–40° away about a random axis), one numba thread, against the
-  paper's mode on the same maps; and its correction of the rows that fail, in cells per second;
+  joint, 10 % of them turned 5–40° away about a random axis), one numba thread, CPU seconds,
+  against the paper's mode on the same maps and against the same maps searching with scipy's
+  cKDTree (the reference of the compiled search, same answers); and its correction of the rows
+  that fail, in cells per second;
 - ``benchmarks/bench_pipeline.py --runs RUNS`` (99,072 frames × 31 joints) in a fresh process.
 
 ``--tree DIR`` runs the code of another checkout (its ``rigidmap``/``mocap_clean``/``lab``), so
@@ -219,7 +221,28 @@ def take_like_queries(motion, models, seed: int = 0):
     return out
 
 
+def _reference_search(local_map):
+    """A copy of a fitted default-mode map whose test and correction search with scipy's cKDTree
+    (the reference of the compiled search; the answers are the same, bit for bit), or None when
+    this tree has no such switch (an older checkout under ``--tree``)."""
+    import copy
+
+    from rigidmap.boundary import LocalBoundary, pools
+
+    if "reference" not in pools.Exemplars.__init__.__code__.co_varnames:
+        return None
+    lb = LocalBoundary.from_arrays(local_map.boundary_.to_arrays())
+    lb._exemplars = pools.Exemplars(lb.exemplars_, lb.radius_, lb.tuning, reference=True)
+    out = copy.copy(local_map)  # shares the trained arrays, never modified in place
+    out.boundary_ = lb
+    return out
+
+
 def queries_part(take: Path, model: Path, runs: int):
+    """``is_valid`` and ``correct`` of the default mode, one numba thread, CPU seconds: the maps
+    as loaded, the same maps searching with scipy's cKDTree (``reference``), and the paper's mode;
+    each timed ``runs`` times interleaved, medians. The lazily built pools and the first call's
+    compilation are paid before the timing (a warm-up over every query)."""
     import numba
     import numpy as np
 
@@ -231,29 +254,40 @@ def queries_part(take: Path, model: Path, runs: int):
     queries = take_like_queries(motion, models)
     maps = {n: models[n].map for n in queries}
     paper = {n: m.without_boundary() for n, m in maps.items()}
+    ref = {n: _reference_search(m) for n, m in maps.items()}
+    ref = ref if all(m is not None for m in ref.values()) else {}
     n_total = sum(len(q) for q in queries.values())
-    for n, q in queries.items():  # build what is built lazily, compile what is compiled lazily
-        maps[n].is_valid(q[:64])
-        paper[n].is_valid(q[:64])
+    for ms in (maps, paper, ref):  # build what is built lazily, compile what is compiled lazily
+        for n, q in queries.items():
+            if n in ms:
+                ms[n].is_valid(q)
 
     def test_all(ms):
         return sum(int(ms[n].is_valid(q).sum()) for n, q in queries.items())
 
-    t_default, inside = [], 0
-    t_paper = []
+    t_default, inside, t_paper, t_ref = [], 0, [], []
     for _ in range(runs):
         t, inside = _cpu_timed(lambda: test_all(maps))
         t_default.append(t)
         t_paper.append(_cpu_timed(lambda: test_all(paper))[0])
+        if ref:
+            t_ref.append(_cpu_timed(lambda: test_all(ref))[0])
     outside = {n: q[~maps[n].is_valid(q)] for n, q in queries.items()}
     n_out = sum(len(q) for q in outside.values())
-    t_corr = []
+
+    def correct_all(ms):
+        return [ms[n].correct(q) for n, q in outside.items() if len(q)]
+
+    correct_all(maps)
+    if ref:
+        correct_all(ref)
+    t_corr, t_corr_ref = [], []
     for _ in range(runs):
-        t_corr.append(
-            _cpu_timed(lambda: [maps[n].correct(q) for n, q in outside.items() if len(q)])[0]
-        )
+        t_corr.append(_cpu_timed(lambda: correct_all(maps))[0])
+        if ref:
+            t_corr_ref.append(_cpu_timed(lambda: correct_all(ref))[0])
     med = statistics.median
-    return {
+    out = {
         "queries": n_total,
         "inside_share": inside / n_total,
         "default_is_valid_per_s": n_total / med(t_default),  # per CPU second
@@ -262,6 +296,10 @@ def queries_part(take: Path, model: Path, runs: int):
         "correction_cells_per_s": n_out / med(t_corr),
         "numpy_version": np.__version__,
     }
+    if ref:
+        out["reference_is_valid_per_s"] = n_total / med(t_ref)
+        out["reference_correction_cells_per_s"] = n_out / med(t_corr_ref)
+    return out
 
 
 def pipeline_part(tree: Path, env: dict[str, str], runs: int, tmp: Path):
@@ -305,6 +343,14 @@ def report(res: dict[str, Any]) -> list[str]:
             f"  correction (default): {q['correction_cells_per_s']:,.0f} cells/s "
             f"({q['correction_cells']} cells)"
         )
+        if "reference_is_valid_per_s" in q:
+            lines.append(
+                f"  the same with scipy's cKDTree: is_valid "
+                f"{q['reference_is_valid_per_s'] / 1e6:.2f} M/s (compiled "
+                f"{q['default_is_valid_per_s'] / q['reference_is_valid_per_s']:.2f}×), "
+                f"correction {q['reference_correction_cells_per_s']:,.0f} cells/s (compiled "
+                f"{q['correction_cells_per_s'] / q['reference_correction_cells_per_s']:.2f}×)"
+            )
     if "pipeline" in res:
         p = res["pipeline"]
         lines.append(

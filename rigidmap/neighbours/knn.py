@@ -39,7 +39,6 @@ __all__ = [
     "nearest_one",
     "tree_knn",
     "tree_nearest_rows",
-    "unit_rows",
 ]
 
 Array = NDArray[np.float64]
@@ -325,17 +324,6 @@ def tree_nearest_rows(x, pts, tree, idx, chord, ties):  # pragma: no cover - com
         d2, prev, ties[j] = nearest_one(x[j], bound2, tree, stack, lbs)
         idx[j] = prev
         chord[j] = math.sqrt(d2)
-
-
-@nb.njit(**_EXACT)
-def unit_rows(x, out):  # pragma: no cover - compiled
-    """``out = x / ‖x‖`` row by row, rounded as :func:`rigidmap.quaternion.normalize` rounds it
-    (the squares summed left to right, as numpy's norm sums four of them)."""
-    for r in range(x.shape[0]):
-        s = x[r, 0] * x[r, 0] + x[r, 1] * x[r, 1] + x[r, 2] * x[r, 2] + x[r, 3] * x[r, 3]
-        nrm = math.sqrt(s)
-        for c in range(4):
-            out[r, c] = x[r, c] / nrm
 
 
 class KnnWork:
