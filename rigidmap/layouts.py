@@ -66,7 +66,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from rigidmap import quaternion
 
@@ -510,6 +509,8 @@ def nearest_neighbour_angles(
         Radians; for the 600-cell every entry is 36° with ``"s3"``, 72° with ``"rotation"`` on a
         hemisphere.
     """
+    from scipy.spatial import cKDTree  # here: off the import path of a clean
+
     pts = _as_points(points, "points")
     if pts.shape[0] < 2:
         raise ValueError(f"Expected at least 2 points, got {pts.shape[0]}.")
@@ -562,6 +563,8 @@ def covering_radius(
     float
         Radians, in ``[0, π]``.
     """
+    from scipy.spatial import cKDTree  # here: off the import path of a clean
+
     pts = _as_points(points, "points")
     if probes is None:
         probe_q = quaternion.random(_check_n(n_probe, "covering_radius (n_probe)"), seed=seed)

@@ -25,7 +25,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from rigidmap import quaternion as quat
 from rigidmap.boundary._leaveout import leave_out_neighbours
@@ -127,6 +126,8 @@ def interior_radii(points: Array, index: NearestIndex, k: int) -> Array:
 
 def _qhull_radii(points: Array, others: IntArray, rows: IntArray) -> Array:
     """:func:`interior_radii` of exemplars ``rows`` by one Qhull call each."""
+    from scipy.spatial import ConvexHull, QhullError  # fit time only: off the path of a clean
+
     rad = np.zeros(rows.size)
     P = np.empty((others.shape[1], 3))
     for j, i in enumerate(rows):

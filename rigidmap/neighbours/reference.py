@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from rigidmap import quaternion
 
@@ -41,6 +40,8 @@ class NearestIndex:
         if pts.shape[0] == 0:
             raise ValueError("Expected at least one point to search, got 0.")
         self.points: Array = pts
+        from scipy.spatial import cKDTree  # here: scipy.spatial costs ~0.4 s to import
+
         self._tree = cKDTree(np.vstack([pts, -pts]))
 
     def __len__(self) -> int:

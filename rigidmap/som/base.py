@@ -17,7 +17,6 @@ from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from rigidmap import __version__, correction
 from rigidmap import quaternion as quat
@@ -89,7 +88,8 @@ class QuaternionMap:
             )
         self.smooth = int(smooth)
         self.threshold_quantile = float(threshold_quantile)
-        self._tree: cKDTree | None = None
+        self._ktree: tuple | None = None  # set when fitted or loaded
+        self._tree: Any = None  # a cKDTree over ±weights, built on the first k > 1 search
         self._grid: tuple | None = None
         self._grid_radius: float | None = None
 
@@ -129,14 +129,14 @@ class QuaternionMap:
         return int(self.weights_.shape[0])
 
     def _check_fitted(self) -> None:
-        if self._tree is None:
+        if self._ktree is None:
             raise NotFittedError.of(self)
 
     def _build_tree(self) -> None:
         w = self.weights_
         # Both signs: the Euclidean nearest of ±w is the antipodal-aware nearest rotation.
         self._points = np.ascontiguousarray(np.concatenate([w, -w]))
-        self._tree = cKDTree(self._points, balanced_tree=True, compact_nodes=True)
+        self._tree = None
         self._grid = None
         self._grid_radius = None
         self._ktree = nearest.exact_tree(w)
@@ -168,13 +168,17 @@ class QuaternionMap:
 
     def _nearest(self, xn: Array, k: int = 1) -> tuple[Array, NDArray[np.int64]]:
         """Chord distance(s) to, and node index(es) of, the nearest weight(s) (sign-aware)."""
-        assert self._tree is not None
+        assert self._ktree is not None
         n_nodes = self.weights_.shape[0]
         if k == 1:
             # Exact nearest by the numba k-d tree (adapts to bunched weights, where the bucket
             # grid lists the whole map in one cell); distances bit-identical to the grid's test.
             idx, d = nearest.tree_nearest(np.ascontiguousarray(xn), *self._ktree)
             return d, idx % n_nodes
+        if self._tree is None:
+            from scipy.spatial import cKDTree  # here: scipy.spatial costs ~0.4 s to import
+
+            self._tree = cKDTree(self._points, balanced_tree=True, compact_nodes=True)
         d, idx = self._tree.query(xn, k=k, workers=1)
         return d, idx % n_nodes
 
@@ -314,6 +318,8 @@ class QuaternionMap:
         spread_x = np.mean(quat.chord(patterns, pole))
         if spread_w < 0.5 * spread_x:
             return self._usage_scan(weights, patterns)
+        from scipy.spatial import cKDTree  # training only
+
         tree = cKDTree(np.concatenate([weights, -weights]))
         d, idx = tree.query(patterns, k=1, workers=1)
         return idx % weights.shape[0], d

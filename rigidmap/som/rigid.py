@@ -17,7 +17,6 @@ from typing import Any, ClassVar, Self
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from rigidmap import correction, layouts
 from rigidmap import quaternion as quat
@@ -415,6 +414,8 @@ class RigidMap(QuaternionMap):
         pos_b = positions[perm]
         cull2 = np.ascontiguousarray(_cull_bounds(pos_b, bounds).T)
         pos_t = np.ascontiguousarray(pos_b.T)
+        from scipy.spatial import cKDTree  # training only
+
         ptree = cKDTree(np.concatenate([pos_b, -pos_b]))
         winners = ptree.query(x, k=1, workers=1)[1] % n_nodes
         return perm, bounds, cull2, pos_t, winners

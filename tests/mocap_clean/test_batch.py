@@ -479,3 +479,25 @@ def test_reader_warnings_reach_the_caller_from_here_and_from_workers(tmp_path: P
         named = sorted(p.name for p in (bad if workers > 1 else bad[:1]))
         assert sorted(Path(t.split(":")[0]).name for t in texts) == named, texts
         assert all("parameter blocks" in t and "\n" not in t for t in texts)
+
+
+def test_a_clean_imports_no_scipy_spatial(tmp_path: Path, model_dir: Path) -> None:
+    """Cleaning a BVH take with a local-method model, in a fresh process, never imports
+    scipy.spatial (about 0.4 s and 37 MB of a cold clean): the map's trees are compiled and the
+    cKDTree is built only by training and by searches that need it."""
+    import subprocess
+    import sys
+
+    (take,) = _copy_takes(tmp_path / "in", 1)
+    code = (
+        "import sys; from mocap_clean.batch import clean_batch; "
+        f"r = clean_batch([{str(take)!r}], {str(model_dir)!r}, {str(tmp_path / 'out')!r}, "
+        "progress=False); "
+        "print(r.exit_code, 'scipy.spatial' in sys.modules)"
+    )
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert out.stdout.split()[-2:] == ["0", "False"], out.stdout + out.stderr
