@@ -353,6 +353,31 @@ def _box_lb2(lo: np.ndarray, hi: np.ndarray, k: int, y0: float, y1: float, y2: f
     return g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3
 
 
+@nb.njit(inline="always", **_EXACT)
+def _push_children(stack, lbs, top, c, la, lb, bound):
+    """Push the children ``c`` and ``c + 1`` whose box lower bounds are within ``bound``, the
+    nearer one last (visited first); returns the new stack top."""
+    if la <= lb:
+        if lb <= bound:
+            stack[top] = c + 1
+            lbs[top] = lb
+            top += 1
+        if la <= bound:
+            stack[top] = c
+            lbs[top] = la
+            top += 1
+    else:
+        if la <= bound:
+            stack[top] = c
+            lbs[top] = la
+            top += 1
+        if lb <= bound:
+            stack[top] = c + 1
+            lbs[top] = lb
+            top += 1
+    return top
+
+
 @nb.njit(**_EXACT)
 def tree_nearest(
     x: np.ndarray,
@@ -450,24 +475,7 @@ def tree_nearest(
                 # Near child last on the stack (visited first): the one whose box is closer.
                 la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
                 lb = _box_lb2(lo, hi, c + 1, y0, y1, y2, y3)
-                if la <= lb:
-                    if lb <= bound:
-                        stack[top] = c + 1
-                        lbs[top] = lb
-                        top += 1
-                    if la <= bound:
-                        stack[top] = c
-                        lbs[top] = la
-                        top += 1
-                else:
-                    if la <= bound:
-                        stack[top] = c
-                        lbs[top] = la
-                        top += 1
-                    if lb <= bound:
-                        stack[top] = c + 1
-                        lbs[top] = lb
-                        top += 1
+                top = _push_children(stack, lbs, top, c, la, lb, bound)
         idx[j] = arg
         dist[j] = np.sqrt(best)
         prev = arg

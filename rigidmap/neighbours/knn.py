@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rigidmap import quaternion
-from rigidmap.neighbours.kernels import exact_tree
+from rigidmap.neighbours.kernels import _box_lb2, _push_children, exact_tree
 from rigidmap.neighbours.reference import NearestIndex
 
 __all__ = [
@@ -51,15 +51,6 @@ _SQRT2 = math.sqrt(2.0)
 #: Absolute slack (chord units) on the pruning bound, as in :func:`kernels.tree_nearest`: covers
 #: the rounding of the rotated coordinates, so a pruned subtree never holds one of the k nearest.
 _PRUNE_SLACK = 1e-13
-
-
-@nb.njit(inline="always", **_EXACT)
-def _box_lb2(lo, hi, k, y0, y1, y2, y3):  # pragma: no cover - compiled
-    g0 = max(lo[k, 0] - y0, y0 - hi[k, 0], 0.0)
-    g1 = max(lo[k, 1] - y1, y1 - hi[k, 1], 0.0)
-    g2 = max(lo[k, 2] - y2, y2 - hi[k, 2], 0.0)
-    g3 = max(lo[k, 3] - y3, y3 - hi[k, 3], 0.0)
-    return g0 * g0 + g1 * g1 + g2 * g2 + g3 * g3
 
 
 #: Relative gap of squared chords within which two different points count as equally near: the
@@ -174,24 +165,7 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
             # Near child last on the stack (visited first): the one whose box is closer.
             la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
             lb = _box_lb2(lo, hi, c + 1, y0, y1, y2, y3)
-            if la <= lb:
-                if lb <= bound:
-                    stack[top] = c + 1
-                    lbs[top] = lb
-                    top += 1
-                if la <= bound:
-                    stack[top] = c
-                    lbs[top] = la
-                    top += 1
-            else:
-                if la <= bound:
-                    stack[top] = c
-                    lbs[top] = la
-                    top += 1
-                if lb <= bound:
-                    stack[top] = c + 1
-                    lbs[top] = lb
-                    top += 1
+            top = _push_children(stack, lbs, top, c, la, lb, bound)
     for t in range(1, kk):
         if bu[t] != bu[t - 1] and _near(bd[t - 1], bd[t]):
             return True
@@ -288,24 +262,7 @@ def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
                 continue
             la = _box_lb2(lo, hi, c, y0, y1, y2, y3)
             lb = _box_lb2(lo, hi, c + 1, y0, y1, y2, y3)
-            if la <= lb:
-                if lb <= bound:
-                    stack[top] = c + 1
-                    lbs[top] = lb
-                    top += 1
-                if la <= bound:
-                    stack[top] = c
-                    lbs[top] = la
-                    top += 1
-            else:
-                if la <= bound:
-                    stack[top] = c
-                    lbs[top] = la
-                    top += 1
-                if lb <= bound:
-                    stack[top] = c + 1
-                    lbs[top] = lb
-                    top += 1
+            top = _push_children(stack, lbs, top, c, la, lb, bound)
     g = arg if arg < n_groups else arg - n_groups
     p = gmem[gptr[g]] + (0 if arg < n_groups else m_pts)
     return best, p, _near(best, second)
