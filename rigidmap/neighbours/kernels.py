@@ -158,11 +158,7 @@ def grid_nearest(
         arg = -1
         for t in range(offsets[k], offsets[k + 1]):
             p = items[t]
-            e0 = x0 - points[p, 0]
-            e1 = x1 - points[p, 1]
-            e2 = x2 - points[p, 2]
-            e3 = x3 - points[p, 3]
-            d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+            d2 = _chord2(points, p, x0, x1, x2, x3)
             if d2 < best:
                 best = d2
                 arg = p
@@ -195,11 +191,7 @@ def grid_any_within(
         k = _cell_of(x0, x1, x2, x3, cell, g)
         for t in range(offsets[k], offsets[k + 1]):
             p = items[t]
-            e0 = x0 - points[p, 0]
-            e1 = x1 - points[p, 1]
-            e2 = x2 - points[p, 2]
-            e3 = x3 - points[p, 3]
-            d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+            d2 = _chord2(points, p, x0, x1, x2, x3)
             if d2 <= t2 and np.sqrt(d2) <= threshold:
                 out[j] = True
                 break
@@ -354,6 +346,17 @@ def _box_lb2(lo: np.ndarray, hi: np.ndarray, k: int, y0: float, y1: float, y2: f
 
 
 @nb.njit(inline="always", **_EXACT)
+def _chord2(points: np.ndarray, p: int, x0: float, x1: float, x2: float, x3: float):
+    """Squared chord from ``(x0, x1, x2, x3)`` to ``points[p]``, summed in component order (the
+    order every search's distances are pinned to)."""
+    e0 = x0 - points[p, 0]
+    e1 = x1 - points[p, 1]
+    e2 = x2 - points[p, 2]
+    e3 = x3 - points[p, 3]
+    return e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+
+
+@nb.njit(inline="always", **_EXACT)
 def _push_children(stack, lbs, top, c, la, lb, bound):
     """Push the children ``c`` and ``c + 1`` whose box lower bounds are within ``bound``, the
     nearer one last (visited first); returns the new stack top."""
@@ -440,11 +443,7 @@ def tree_nearest(
             off = 0 if sgn > 0.0 else m
             if prev >= 0 and (prev >= m) == (sgn < 0.0):
                 p = prev - off
-                e0 = q0 - points[p, 0]
-                e1 = q1 - points[p, 1]
-                e2 = q2 - points[p, 2]
-                e3 = q3 - points[p, 3]
-                d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                d2 = _chord2(points, p, q0, q1, q2, q3)
                 if d2 < best:
                     best = d2
                     arg = prev
@@ -460,11 +459,7 @@ def tree_nearest(
                 c = child[k]
                 if c < 0:
                     for t in range(start[k], stop[k]):
-                        e0 = q0 - tree_points[t, 0]
-                        e1 = q1 - tree_points[t, 1]
-                        e2 = q2 - tree_points[t, 2]
-                        e3 = q3 - tree_points[t, 3]
-                        d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                        d2 = _chord2(tree_points, t, q0, q1, q2, q3)
                         if d2 <= best:
                             p = order[t] + off
                             if d2 < best or p < arg:

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rigidmap import quaternion
-from rigidmap.neighbours.kernels import _box_lb2, _push_children, exact_tree
+from rigidmap.neighbours.kernels import _box_lb2, _chord2, _push_children, exact_tree
 from rigidmap.neighbours.reference import NearestIndex
 
 __all__ = [
@@ -145,11 +145,7 @@ def knn_one(q, kk, bound2, tree, work):  # pragma: no cover - compiled
             c = child[k]
             if c < 0:
                 for t in range(start[k], stop[k]):
-                    e0 = upts[t, 0] - q0
-                    e1 = upts[t, 1] - q1
-                    e2 = upts[t, 2] - q2
-                    e3 = upts[t, 3] - q3
-                    d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                    d2 = _chord2(upts, t, q0, q1, q2, q3)
                     g = order[t]
                     if m == kk and d2 > bd[kk - 1]:
                         _note_out(out, d2, g + goff)
@@ -245,11 +241,7 @@ def nearest_one(q, bound2, tree, stack, lbs):  # pragma: no cover - compiled
             c = child[k]
             if c < 0:
                 for t in range(start[k], stop[k]):
-                    e0 = upts[t, 0] - q0
-                    e1 = upts[t, 1] - q1
-                    e2 = upts[t, 2] - q2
-                    e3 = upts[t, 3] - q3
-                    d2 = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
+                    d2 = _chord2(upts, t, q0, q1, q2, q3)
                     if d2 <= second:
                         g = order[t] + goff
                         if d2 < best or (d2 == best and g < arg):
