@@ -31,10 +31,12 @@ from rigidmap.temporal import (
     excursion_offsets,
     excursions,
     has_strong_step,
+    swap_stretches,
     swapped_frames,
+    toggle_levels,
 )
 
-from .models import ModelSet
+from .models import JointModel, ModelSet
 from .motion import FrameRange, Motion, mirror_pairs
 
 __all__ = [
@@ -467,24 +469,36 @@ def _labelling_swaps(
         both = motion.valid[:, ja] & motion.valid[:, jb]
         both &= np.isfinite(qa).all(axis=1) & np.isfinite(qb).all(axis=1)
         rows = np.flatnonzero(both)
-        sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule)
-        if not sw.any():
-            continue
+        levels = toggle_levels(qa[rows], qb[rows], rows, rule=rule)
+        sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule, levels=levels)
+        ma, mb = models[names[ka]], models[names[kb]]
+
+        def fails(at: np.ndarray, ma: JointModel = ma, mb: JointModel = mb) -> tuple[int, int]:
+            """Region-test failures of the frames ``at`` (positions in ``rows``) over both
+            joints: as they are, and swapped back."""
+            a, b = qa[rows[at]], qb[rows[at]]
+            as_is = np.count_nonzero(~ma.map.is_valid(ma.align(a)))
+            as_is += np.count_nonzero(~mb.map.is_valid(mb.align(b)))
+            back = np.count_nonzero(~ma.map.is_valid(ma.align(b)))
+            back += np.count_nonzero(~mb.map.is_valid(mb.align(a)))
+            return as_is, back
+
+        # A stretch to the take's edge has one toggle: a weaker toggle inside it (or beyond
+        # its toggle) may be the other end of the swap, so stretches between two toggles are
+        # tried first; the edge stretch is kept only where its toggle is not one of theirs and
+        # the region test fails fewer of its frames swapped back than as they are.
+        runs = [_edge_run(sw, end) for end in (0, -1) if sw[end]]
+        for run in runs:
+            sw[run] = False
+        used = _weaker_swaps(sw, levels, fails, rule)
         edge = np.zeros(rows.size, dtype=bool)
-        for end in (0, -1):
-            if not sw[end]:
+        for run in runs:
+            toggle = run.stop - 1 if run.start == 0 else run.start - 1
+            if used[toggle]:
                 continue
-            run = _edge_run(sw, end)
-            ma, mb = models[names[ka]], models[names[kb]]
-            a, b = qa[rows[run]], qb[rows[run]]
-            fail_as_is = np.count_nonzero(~ma.map.is_valid(ma.align(a)))
-            fail_as_is += np.count_nonzero(~mb.map.is_valid(mb.align(b)))
-            fail_back = np.count_nonzero(~ma.map.is_valid(ma.align(b)))
-            fail_back += np.count_nonzero(~mb.map.is_valid(mb.align(a)))
+            fail_as_is, fail_back = fails(np.arange(run.start, run.stop))
             if fail_back < fail_as_is:
-                edge[run] = True
-            else:
-                sw[run] = False
+                sw[run] = edge[run] = True
         if sw.any():
             mask = np.zeros(motion.n_frames, dtype=bool)
             mask[rows[sw]] = True
@@ -492,6 +506,35 @@ def _labelling_swaps(
             at_edge[rows[edge]] = True
             out[ka], out[kb] = (mask, jb, at_edge), (mask, ja, at_edge)
     return out
+
+
+def _weaker_swaps(
+    sw: np.ndarray,
+    levels: np.ndarray,
+    fails: Callable[[np.ndarray], tuple[int, int]],
+    rule: TemporalRule,
+) -> np.ndarray:
+    """Add to ``sw`` (in place) the swaps whose second toggle is weaker than the strong test;
+    return the steps (shape ``(n - 1,)``, bool) that bound a swapped stretch.
+
+    The two joints are often close where a swap starts or ends (their difference is what the
+    straight step shows), or move fast: then that toggle is weak. A stretch between two
+    consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when one of
+    them is strong and the region test fails no more of its frames swapped back than as they are,
+    or when one of them jumps and the region test fails fewer; stretches with a strong toggle
+    first, then shortest first, each toggle bounding one stretch."""
+    used = np.zeros(levels.size, dtype=bool)
+    used[np.flatnonzero(sw[:-1] != sw[1:])] = True  # toggles of the stretches already taken
+    first, last, strong = swap_stretches(levels, sw, rule=rule)
+    for i in np.lexsort((last - first, ~strong)).tolist():  # a few candidates per pair
+        lo, hi = int(first[i]) - 1, int(last[i])
+        if used[lo] or used[hi]:
+            continue
+        as_is, back = fails(np.arange(first[i], last[i] + 1))
+        if back < as_is or (strong[i] and back <= as_is):
+            sw[first[i] : last[i] + 1] = True
+            used[lo] = used[hi] = True
+    return used
 
 
 def _edge_run(flags: np.ndarray, end: int) -> slice:

@@ -26,7 +26,9 @@ __all__ = [
     "excursion_offsets",
     "excursions",
     "has_strong_step",
+    "swap_stretches",
     "swapped_frames",
+    "toggle_levels",
 ]
 
 
@@ -153,8 +155,11 @@ _WORDS_AFTER = {
     "across the run, then the map's correction for what still fails the test",
     "swap": "mirror joints (by name) that jump at the same step, each landing where the other was "
     "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
-    "frames is swapped back and corrected; one that runs to the take's edge (one toggle: one-sided) only "
-    "where the region test fails fewer of its frames swapped back than as they are",
+    "frames is swapped back and corrected; a stretch between a toggle and a weaker one (crossing "
+    "over shorter than going straight; the joints close there, or fast) where the region test "
+    "fails no more of its frames swapped back (one toggle strong) or fewer (one jumping), shortest "
+    "first; one that runs to the take's edge (one toggle: one-sided) only where the region test "
+    "fails fewer of its frames swapped back than as they are",
 }
 
 
@@ -546,7 +551,12 @@ def excursion_offsets(
 
 
 def swapped_frames(
-    a: np.ndarray, b: np.ndarray, rows: np.ndarray, *, rule: TemporalRule = TemporalRule()
+    a: np.ndarray,
+    b: np.ndarray,
+    rows: np.ndarray,
+    *,
+    rule: TemporalRule = TemporalRule(),
+    levels: np.ndarray | None = None,
 ) -> np.ndarray:
     """Frames where two joints' rotations are exchanged (a left/right labelling swap).
 
@@ -563,6 +573,8 @@ def swapped_frames(
     rows : ndarray of int, shape (n,)
         Their frame indices (a difference > 1 is a gap: no toggle is seen across it).
     rule : TemporalRule
+    levels : ndarray of int, shape (n - 1,), optional
+        ``toggle_levels(a, b, rows, rule=rule)`` when the caller already has it.
 
     Returns
     -------
@@ -573,8 +585,50 @@ def swapped_frames(
     out = np.zeros(n, dtype=bool)
     if n < 2:
         return out
+    if levels is None:
+        levels = toggle_levels(a, b, rows, rule=rule)
+    toggle = levels == TOGGLE_STRONG
+    if not toggle.any():
+        return out
+    # Each toggle flips the labels; the state held by fewer frames is the swapped one.
+    state = np.concatenate([[0], np.cumsum(toggle)]) % 2 == 1
+    return state if 2 * int(state.sum()) < n else ~state
+
+
+#: :func:`toggle_levels`: how strongly a step shows the two labels exchanged.
+TOGGLE_NONE, TOGGLE_WEAK, TOGGLE_JUMP, TOGGLE_STRONG = 0, 1, 2, 3
+
+
+def toggle_levels(
+    a: np.ndarray, b: np.ndarray, rows: np.ndarray, *, rule: TemporalRule = TemporalRule()
+) -> np.ndarray:
+    """How strongly each step of two mirror joints' tracks shows their labels exchanged.
+
+    ``TOGGLE_WEAK``: both tracks move by more than ``jump_min_deg`` and crossing over
+    (``angle(a_t, b_t+1)``, ``angle(b_t, a_t+1)``) is an allowed step of either joint and shorter
+    in all than going straight: the two pairings of the step are told apart by path alone.
+    ``TOGGLE_JUMP``: besides, one track jumps against its own motion (two joints passing each
+    other at speed, as knees do in a run, cross over too, but neither jumps). ``TOGGLE_STRONG``:
+    besides, crossing over is ``jump_factor`` times shorter in all (:func:`swapped_frames` needs
+    no other evidence).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (n, 4)
+        The two joints' rotations on the frames where both are present, in frame order.
+    rows : ndarray of int, shape (n,)
+        Their frame indices (no toggle is seen across a gap).
+    rule : TemporalRule
+
+    Returns
+    -------
+    ndarray of int8, shape (n - 1,)
+        The level of each step (``TOGGLE_NONE`` .. ``TOGGLE_STRONG``).
+    """
+    n = a.shape[0]
+    if n < 2:
+        return np.zeros(0, dtype=np.int8)
     a, b = Q.make_continuous(a), Q.make_continuous(b)
-    toggle = np.diff(rows) == 1
     steps, taus = [], []
     for p in (a, b):
         step = np.degrees(Q.angle(p[:-1], p[1:]))
@@ -585,14 +639,52 @@ def swapped_frames(
     allowed = np.maximum(*taus)
     over_ab = np.degrees(Q.angle(a[:-1], b[1:]))
     over_ba = np.degrees(Q.angle(b[:-1], a[1:]))
-    toggle &= (steps[0] > rule.jump_min_deg) & (steps[1] > rule.jump_min_deg)
-    toggle &= (over_ab <= allowed) & (over_ba <= allowed)
-    # One track at least jumps against its own motion (two joints passing each other at speed,
-    # as knees do in a run, cross over too, but neither jumps).
-    toggle &= (steps[0] > taus[0]) | (steps[1] > taus[1])
-    toggle &= steps[0] + steps[1] > rule.jump_factor * (over_ab + over_ba)
-    if not toggle.any():
-        return out
-    # Each toggle flips the labels; the state held by fewer frames is the swapped one.
-    state = np.concatenate([[0], np.cumsum(toggle)]) % 2 == 1
-    return state if 2 * int(state.sum()) < n else ~state
+    straight, over = steps[0] + steps[1], over_ab + over_ba
+    weak = np.diff(rows) == 1
+    weak &= (steps[0] > rule.jump_min_deg) & (steps[1] > rule.jump_min_deg)
+    weak &= (over_ab <= allowed) & (over_ba <= allowed) & (over < straight)
+    jump = weak & ((steps[0] > taus[0]) | (steps[1] > taus[1]))
+    strong = jump & (straight > rule.jump_factor * over)
+    return (weak.astype(np.int8) + jump + strong).astype(np.int8)
+
+
+def swap_stretches(
+    levels: np.ndarray, taken: np.ndarray, *, rule: TemporalRule = TemporalRule()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stretches between two consecutive toggles that :func:`swapped_frames` did not take: the
+    candidates for a swap whose other toggle is weaker (the two joints close at that step, or
+    both moving fast).
+
+    A candidate is bounded by two consecutive steps of level ``TOGGLE_WEAK`` or above, one of them
+    ``TOGGLE_JUMP`` or above, holds none of the frames ``taken`` nor borders them, and is at most ``max_share`` of
+    the frames (the labels are right most of the time). Whether it is a swap is for the caller to
+    decide (with one toggle strong, the region test must not fail more of its frames swapped back;
+    otherwise it must fail fewer).
+
+    Parameters
+    ----------
+    levels : ndarray of int, shape (n - 1,)
+        From :func:`toggle_levels`.
+    taken : ndarray of bool, shape (n,)
+        Frames already swapped back (:func:`swapped_frames` and what the caller kept of it).
+    rule : TemporalRule
+
+    Returns
+    -------
+    first, last : ndarray of int
+        Positions of each candidate's first and last frame, in order, not overlapping.
+    strong : ndarray of bool
+        Whether one of its two toggles is ``TOGGLE_STRONG``.
+    """
+    t = np.flatnonzero(levels >= TOGGLE_WEAK)
+    none = np.zeros(0, dtype=np.int64)
+    if t.size < 2:
+        return none, none, np.zeros(0, dtype=bool)
+    lo, hi = t[:-1], t[1:]  # step s joins frames s and s + 1: the stretch is lo + 1 .. hi
+    first, last = lo + 1, hi
+    within = np.concatenate([[0], np.cumsum(taken)])
+    # Its frames are free, and neither toggle bounds a stretch already taken.
+    free = (within[last + 1] - within[first] == 0) & ~taken[lo] & ~taken[hi + 1]
+    top = np.maximum(levels[lo], levels[hi])
+    ok = free & (top >= TOGGLE_JUMP) & (last - first + 1 <= rule.max_share * taken.size)
+    return first[ok], last[ok], top[ok] == TOGGLE_STRONG

@@ -499,6 +499,50 @@ def test_a_stretch_to_the_take_edge_left_by_a_missed_toggle_is_not_swapped():
     assert not clean_part.corrected.any() and not clean_part.one_sided.any()
 
 
+def _turning_arms(n: int, apart_deg: np.ndarray) -> Motion:
+    """Two mirror joints turning about z at 3°/frame, ``apart_deg`` (per frame) apart."""
+    t = np.arange(n, dtype=float)
+    z = np.array([0.0, 0.0, 1.0])
+    q = np.empty((n, 3, 4))
+    q[:, 0] = Q.identity(n)
+    q[:, 1] = Q.exp_map(np.outer(np.deg2rad(3.0 * t), z))
+    q[:, 2] = Q.exp_map(np.outer(np.deg2rad(3.0 * t + apart_deg), z))
+    return Motion(["Root", "LeftArm", "RightArm"], [-1, 0, 0], q, 1 / 100)
+
+
+def _tilted_turns(n: int, seed: int) -> Motion:
+    """Both arms anywhere about z, tilted about x and y by up to 25°: a region that holds every
+    rotation of :func:`_turning_arms`."""
+    rng = np.random.default_rng(seed)
+    q = np.empty((n, 3, 4))
+    q[:, 0] = Q.identity(n)
+    for j in (1, 2):
+        turn = Q.exp_map(np.outer(rng.uniform(-np.pi, np.pi, n), [0.0, 0.0, 1.0]))
+        tilt = np.deg2rad(25.0) * rng.uniform(-1, 1, (n, 3)) * [1.0, 1.0, 0.0]
+        q[:, j] = Q.multiply(turn, Q.exp_map(tilt))
+    return Motion(["Root", "LeftArm", "RightArm"], [-1, 0, 0], q, 1 / 100)
+
+
+def test_a_swap_entered_where_the_joints_are_close_is_swapped_back():
+    # Entered 12° apart (crossing over is a third of the straight steps: no strong toggle), left
+    # 60° apart (strong). Both arms' regions hold either rotation, so the region test cannot
+    # tell; the strong toggle and the weaker one bound the stretch.
+    t = np.arange(600, dtype=float)
+    apart = np.interp(t, [0.0, 200.0, 260.0, 600.0], [12.0, 12.0, 60.0, 60.0])
+    ms = ModelSet.train([_tilted_turns(4000, 0)], n_jobs=1, method="local", **SMALL)
+    m = _turning_arms(600, apart)
+    bad = _swap(m, slice(200, 260))
+    assert not clean(bad, ms, temporal=False).frames.corrected.any()  # the premise
+    result = clean(bad, ms)
+    table = result.frames
+    arms = table.joint != "Root"
+    assert table[arms & table.frame.between(200, 259)].corrected.all()
+    assert not table[arms & ~table.frame.between(200, 259)].corrected.any()
+    err = np.degrees(Q.angle(result.motion.quaternions[:, 1:], m.quaternions[:, 1:]))
+    assert err.max() < 1e-6
+    assert not clean(m, ms).frames.corrected.any()
+
+
 def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
     # The foot leaves its trained range by a slow 80° drift, entered and left through jumps
     # about different axes: removing the jumps does not bring it back, so it is motion the

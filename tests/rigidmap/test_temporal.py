@@ -16,7 +16,9 @@ from rigidmap.temporal import (
     excursion_offsets,
     excursions,
     has_strong_step,
+    swap_stretches,
     swapped_frames,
+    toggle_levels,
 )
 
 
@@ -233,6 +235,48 @@ def test_a_labelling_swap_is_found_on_both_tracks():
     np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(500, 600))
     # A jump of one track alone is no swap.
     assert not swapped_frames(_offset(a, slice(200, 260), 90.0), b, rows).any()
+
+
+def _drifting_apart(n: int = 600) -> tuple[np.ndarray, np.ndarray]:
+    """Two joints turning about z at 3°/frame, 12° apart up to frame 200 and 60° apart from frame
+    260 on (their difference grows in between)."""
+    t = np.arange(n, dtype=float)
+    apart = np.interp(t, [0.0, 200.0, 260.0, n], [12.0, 12.0, 60.0, 60.0])
+    z = np.array([0.0, 0.0, 1.0])
+    return Q.exp_map(np.outer(np.deg2rad(3.0 * t), z)), Q.exp_map(np.outer(np.deg2rad(3.0 * t + apart), z))
+
+
+def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
+    a, b = _drifting_apart()
+    rows = np.arange(a.shape[0])
+    sa, sb = a.copy(), b.copy()
+    sa[200:260], sb[200:260] = b[200:260], a[200:260]
+    levels = toggle_levels(sa, sb, rows)
+    # Entering 12° apart at 3°/frame: a jump of one track, but crossing over is only ~3x shorter.
+    assert levels[199] == 2
+    assert levels[259] == 3  # leaving 60° apart: a strong toggle
+    assert np.count_nonzero(levels) == 2
+    # The strong toggle alone gives the shorter side of it, from the take's start.
+    np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(260))
+    first, last, strong = swap_stretches(levels, np.zeros(rows.size, dtype=bool))
+    assert (first.tolist(), last.tolist(), strong.tolist()) == ([200], [259], [True])
+    # Without the swap neither step toggles.
+    assert not toggle_levels(a, b, rows).any()
+    # A stretch that borders one already taken is no candidate (its toggle bounds that one).
+    taken = np.zeros(rows.size, dtype=bool)
+    taken[260:300] = True
+    assert swap_stretches(levels, taken)[0].size == 0
+
+
+def test_two_weak_toggles_make_no_candidate():
+    levels = np.zeros(99, dtype=np.int8)
+    levels[[20, 40]] = 1
+    assert swap_stretches(levels, np.zeros(100, dtype=bool))[0].size == 0
+    levels[40] = 2
+    first, last, strong = swap_stretches(levels, np.zeros(100, dtype=bool))
+    assert (first.tolist(), last.tolist(), strong.tolist()) == ([21], [40], [False])
+    # At most max_share of the frames.
+    assert swap_stretches(levels, np.zeros(100, dtype=bool), rule=TemporalRule(max_share=0.1))[0].size == 0
 
 
 def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
