@@ -521,8 +521,9 @@ def _weaker_swaps(
     straight step shows), or move fast: then that toggle is weak. A stretch between two
     consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when one of
     them is strong and the region test fails no more of its frames swapped back than as they are,
-    or when one of them jumps and the region test fails fewer; stretches with a strong toggle
-    first, then shortest first, each toggle bounding one stretch."""
+    or when one of them jumps and swapping back removes at least ``excursion_failing_share`` of
+    the stretch's region-test failures; stretches with a strong toggle first, then shortest
+    first, each toggle bounding one stretch."""
     used = np.zeros(levels.size, dtype=bool)
     used[np.flatnonzero(sw[:-1] != sw[1:])] = True  # toggles of the stretches already taken
     first, last, strong = swap_stretches(levels, sw, rule=rule)
@@ -531,7 +532,13 @@ def _weaker_swaps(
         if used[lo] or used[hi]:
             continue
         as_is, back = fails(np.arange(first[i], last[i] + 1))
-        if back < as_is or (strong[i] and back <= as_is):
+        # Without a strong toggle the region test must carry the evidence: swapping back
+        # removes at least the share of the failures that makes an excursion a glitch (two
+        # close joints moving fast toggle weakly at many steps, and fail as often either way).
+        removed = as_is - back
+        if (strong[i] and back <= as_is) or (
+            removed > 0 and removed >= rule.excursion_failing_share * as_is
+        ):
             sw[first[i] : last[i] + 1] = True
             used[lo] = used[hi] = True
     return used

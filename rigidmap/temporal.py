@@ -157,8 +157,8 @@ _WORDS_AFTER = {
     "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
     "frames is swapped back and corrected; a stretch between a toggle and a weaker one (crossing "
     "over shorter than going straight; the joints close there, or fast) where the region test "
-    "fails no more of its frames swapped back (one toggle strong) or fewer (one jumping), shortest "
-    "first; one that runs to the take's edge (one toggle: one-sided) only where the region test "
+    "fails no more of its frames swapped back (one toggle strong), or where swapping back removes "
+    ">= excursion_failing_share of its failures (one jumping), shortest first; one that runs to the take's edge (one toggle: one-sided) only where the region test "
     "fails fewer of its frames swapped back than as they are",
 }
 
@@ -659,7 +659,7 @@ def swap_stretches(
     ``TOGGLE_JUMP`` or above, holds none of the frames ``taken`` nor borders them, and is at most ``max_share`` of
     the frames (the labels are right most of the time). Whether it is a swap is for the caller to
     decide (with one toggle strong, the region test must not fail more of its frames swapped back;
-    otherwise it must fail fewer).
+    otherwise swapping back must remove at least ``excursion_failing_share`` of its failures).
 
     Parameters
     ----------
