@@ -13,6 +13,7 @@ cells (they stay ``novel`` True in the table, so they can be told from corrected
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import warnings
@@ -26,6 +27,8 @@ import pyarrow as pa
 from rigidmap import quaternion as Q
 from rigidmap.correction import CorrectionResult
 from rigidmap.temporal import (
+    TOGGLE_JUMP,
+    TOGGLE_STRONG,
     TemporalRule,
     corrected_excursions,
     excursion_offsets,
@@ -473,16 +476,7 @@ def _labelling_swaps(
         sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule, levels=levels)
         ma, mb = models[names[ka]], models[names[kb]]
 
-        def fails(at: np.ndarray, ma: JointModel = ma, mb: JointModel = mb) -> tuple[int, int]:
-            """Region-test failures of the frames ``at`` (positions in ``rows``) over both
-            joints: as they are, and swapped back."""
-            a, b = qa[rows[at]], qb[rows[at]]
-            as_is = np.count_nonzero(~ma.map.is_valid(ma.align(a)))
-            as_is += np.count_nonzero(~mb.map.is_valid(mb.align(b)))
-            back = np.count_nonzero(~ma.map.is_valid(ma.align(b)))
-            back += np.count_nonzero(~mb.map.is_valid(mb.align(a)))
-            return as_is, back
-
+        fails = functools.partial(_pair_fails, qa[rows], qb[rows], ma, mb)
         # A stretch to the take's edge has one toggle: a weaker toggle inside it (or beyond
         # its toggle) may be the other end of the swap, so stretches between two toggles are
         # tried first; the edge stretch is kept only where its toggle is not one of theirs and
@@ -497,8 +491,10 @@ def _labelling_swaps(
             if used[toggle]:
                 continue
             fail_as_is, fail_back = fails(np.arange(run.start, run.stop))
-            if fail_back < fail_as_is:
+            if fail_back.sum() < fail_as_is.sum():
                 sw[run] = edge[run] = True
+                used[toggle] = True
+        _region_bounded_swaps(sw, edge, levels, used, fails, rule)
         if sw.any():
             mask = np.zeros(motion.n_frames, dtype=bool)
             mask[rows[sw]] = True
@@ -508,10 +504,23 @@ def _labelling_swaps(
     return out
 
 
+def _pair_fails(
+    qa: np.ndarray, qb: np.ndarray, ma: JointModel, mb: JointModel, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Region-test failures (0–2) of the two mirror joints at the positions ``at`` of their
+    tracks ``qa``, ``qb``: as they are, and swapped back."""
+    a, b = qa[at], qb[at]
+    as_is = (~ma.map.is_valid(ma.align(a))).astype(np.int64)
+    as_is += ~mb.map.is_valid(mb.align(b))
+    back = (~ma.map.is_valid(ma.align(b))).astype(np.int64)
+    back += ~mb.map.is_valid(mb.align(a))
+    return as_is, back
+
+
 def _weaker_swaps(
     sw: np.ndarray,
     levels: np.ndarray,
-    fails: Callable[[np.ndarray], tuple[int, int]],
+    fails: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     rule: TemporalRule,
 ) -> np.ndarray:
     """Add to ``sw`` (in place) the swaps whose second toggle is weaker than the strong test;
@@ -522,16 +531,18 @@ def _weaker_swaps(
     consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when one of
     them is strong and the region test fails no more of its frames swapped back than as they are,
     or when one of them jumps and swapping back removes at least ``excursion_failing_share`` of
-    the stretch's region-test failures; stretches with a strong toggle first, then shortest
-    first, each toggle bounding one stretch."""
+    the stretch's region-test failures; the stretches with the strongest toggles first, then
+    shortest first, no overlaps, each toggle bounding one stretch."""
     used = np.zeros(levels.size, dtype=bool)
     used[np.flatnonzero(sw[:-1] != sw[1:])] = True  # toggles of the stretches already taken
-    first, last, strong = swap_stretches(levels, sw, rule=rule)
-    for i in np.lexsort((last - first, ~strong)).tolist():  # a few candidates per pair
+    first, last, evidence = swap_stretches(levels, sw, rule=rule)
+    strong = np.maximum(levels[first - 1], levels[last]) == TOGGLE_STRONG
+    # The strongest toggles first, then the shortest stretch (a few candidates per pair).
+    for i in np.lexsort((last - first, -evidence)).tolist():
         lo, hi = int(first[i]) - 1, int(last[i])
-        if used[lo] or used[hi]:
+        if used[lo] or used[hi] or sw[first[i] : last[i] + 1].any():
             continue
-        as_is, back = fails(np.arange(first[i], last[i] + 1))
+        as_is, back = (int(v.sum()) for v in fails(np.arange(first[i], last[i] + 1)))
         # Without a strong toggle the region test must carry the evidence: swapping back
         # removes at least the share of the failures that makes an excursion a glitch (two
         # close joints moving fast toggle weakly at many steps, and fail as often either way).
@@ -542,6 +553,49 @@ def _weaker_swaps(
             sw[first[i] : last[i] + 1] = True
             used[lo] = used[hi] = True
     return used
+
+
+def _region_bounded_swaps(
+    sw: np.ndarray,
+    edge: np.ndarray,
+    levels: np.ndarray,
+    used: np.ndarray,
+    fails: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    rule: TemporalRule,
+) -> None:
+    """Swap back (in place; one-sided, in ``edge``) the frames beside a toggle that jumps and
+    bounds no stretch, where the region test fails the two joints as they are and passes both
+    swapped back.
+
+    Where a swap starts with the two joints nearly equal, crossing over and going straight are
+    the same step: that toggle cannot be seen at all. The toggle says the labels change there;
+    the frames on one side of it, from it to the first that swapping back does not make pass,
+    are the swapped ones (the side whose frames lose more failures; at most ``max_share`` of the
+    frames, up to the nearest stretch already swapped)."""
+    n = sw.size
+    for s in np.flatnonzero((levels >= TOGGLE_JUMP) & ~used).tolist():
+        best: tuple[int, int, int] | None = None  # (failures removed, first, last)
+        for side in (-1, 1):
+            # The frames from the toggle outward: s, s - 1, ... or s + 1, s + 2, ...
+            start = s if side < 0 else s + 1
+            reach = int(min(rule.max_share * n, start + 1 if side < 0 else n - start))
+            at = start + side * np.arange(reach)
+            hit = np.flatnonzero(sw[at])
+            at = at[: hit[0]] if hit.size else at
+            if at.size == 0:
+                continue
+            as_is, back = fails(at)
+            helps = (back == 0) & (as_is > 0)  # it fails as it is and passes swapped back
+            stop = int(np.argmin(helps)) if not helps.all() else helps.size
+            if stop == 0:
+                continue
+            removed = int((as_is[:stop] - back[:stop]).sum())
+            if best is None or removed > best[0]:
+                lo, hi = sorted((int(at[0]), int(at[stop - 1])))
+                best = (removed, lo, hi)
+        if best is not None:
+            sw[best[1] : best[2] + 1] = edge[best[1] : best[2] + 1] = True
+            used[s] = True
 
 
 def _edge_run(flags: np.ndarray, end: int) -> slice:

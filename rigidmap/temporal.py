@@ -608,9 +608,10 @@ def toggle_levels(
     (``angle(a_t, b_t+1)``, ``angle(b_t, a_t+1)``) is an allowed step of either joint and shorter
     in all than going straight: the two pairings of the step are told apart by path alone.
     ``TOGGLE_JUMP``: besides, one track jumps against its own motion (two joints passing each
-    other at speed, as knees do in a run, cross over too, but neither jumps). ``TOGGLE_STRONG``:
-    besides, crossing over is ``jump_factor`` times shorter in all (:func:`swapped_frames` needs
-    no other evidence).
+    other at speed, as knees do in a run, cross over too, but neither jumps) and going straight
+    is longer than crossing over by more than an allowed step of either joint. ``TOGGLE_STRONG``:
+    one track jumps and crossing over is ``jump_factor`` times shorter in all
+    (:func:`swapped_frames` needs no other evidence).
 
     Parameters
     ----------
@@ -643,23 +644,29 @@ def toggle_levels(
     weak = np.diff(rows) == 1
     weak &= (steps[0] > rule.jump_min_deg) & (steps[1] > rule.jump_min_deg)
     weak &= (over_ab <= allowed) & (over_ba <= allowed) & (over < straight)
-    jump = weak & ((steps[0] > taus[0]) | (steps[1] > taus[1]))
-    strong = jump & (straight > rule.jump_factor * over)
+    # Besides, going straight is longer than crossing over by more than an allowed step: the
+    # difference is more than the motion could make (two fast joints close to each other
+    # differ by less).
+    jumping = weak & ((steps[0] > taus[0]) | (steps[1] > taus[1]))
+    strong = jumping & (straight > rule.jump_factor * over)
+    jump = strong | (jumping & (straight - over > allowed))
     return (weak.astype(np.int8) + jump + strong).astype(np.int8)
 
 
 def swap_stretches(
     levels: np.ndarray, taken: np.ndarray, *, rule: TemporalRule = TemporalRule()
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Stretches between two consecutive toggles that :func:`swapped_frames` did not take: the
-    candidates for a swap whose other toggle is weaker (the two joints close at that step, or
-    both moving fast).
+    """Stretches between two toggles that :func:`swapped_frames` did not take: the candidates
+    for a swap whose other toggle is weaker (the two joints close at that step, or both moving
+    fast).
 
-    A candidate is bounded by two consecutive steps of level ``TOGGLE_WEAK`` or above, one of them
-    ``TOGGLE_JUMP`` or above, holds none of the frames ``taken`` nor borders them, and is at most ``max_share`` of
-    the frames (the labels are right most of the time). Whether it is a swap is for the caller to
-    decide (with one toggle strong, the region test must not fail more of its frames swapped back;
-    otherwise swapping back must remove at least ``excursion_failing_share`` of its failures).
+    A candidate is bounded by two steps of level ``TOGGLE_WEAK`` or above, one of them
+    ``TOGGLE_JUMP`` or above, with fewer than ``max_merge`` such steps between them (a weak
+    toggle inside a swapped stretch is two fast joints crossing by chance), holds none of the
+    frames ``taken`` nor borders them, and is at most ``max_share`` of the frames (the labels are
+    right most of the time). Whether it is a swap is for the caller to decide (with one toggle
+    strong, the region test must not fail more of its frames swapped back; otherwise swapping
+    back must remove at least ``excursion_failing_share`` of its failures).
 
     Parameters
     ----------
@@ -672,19 +679,24 @@ def swap_stretches(
     Returns
     -------
     first, last : ndarray of int
-        Positions of each candidate's first and last frame, in order, not overlapping.
-    strong : ndarray of bool
-        Whether one of its two toggles is ``TOGGLE_STRONG``.
+        Positions of each candidate's first and last frame (candidates may overlap).
+    evidence : ndarray of int
+        The sum of its two toggles' levels (``TOGGLE_WEAK + TOGGLE_JUMP`` up).
     """
     t = np.flatnonzero(levels >= TOGGLE_WEAK)
     none = np.zeros(0, dtype=np.int64)
-    if t.size < 2:
-        return none, none, np.zeros(0, dtype=bool)
-    lo, hi = t[:-1], t[1:]  # step s joins frames s and s + 1: the stretch is lo + 1 .. hi
-    first, last = lo + 1, hi
     within = np.concatenate([[0], np.cumsum(taken)])
-    # Its frames are free, and neither toggle bounds a stretch already taken.
-    free = (within[last + 1] - within[first] == 0) & ~taken[lo] & ~taken[hi + 1]
-    top = np.maximum(levels[lo], levels[hi])
-    ok = free & (top >= TOGGLE_JUMP) & (last - first + 1 <= rule.max_share * taken.size)
-    return first[ok], last[ok], top[ok] == TOGGLE_STRONG
+    firsts, lasts, evidence = [none], [none], [none]
+    for d in range(1, rule.max_merge + 1):
+        if t.size <= d:
+            break
+        lo, hi = t[:-d], t[d:]  # step s joins frames s and s + 1: the stretch is lo + 1 .. hi
+        first, last = lo + 1, hi
+        # Its frames are free, and neither toggle bounds a stretch already taken.
+        free = (within[last + 1] - within[first] == 0) & ~taken[lo] & ~taken[hi + 1]
+        top = np.maximum(levels[lo], levels[hi])
+        ok = free & (top >= TOGGLE_JUMP) & (last - first + 1 <= rule.max_share * taken.size)
+        firsts.append(first[ok])
+        lasts.append(last[ok])
+        evidence.append((levels[lo] + levels[hi])[ok].astype(np.int64))
+    return np.concatenate(firsts), np.concatenate(lasts), np.concatenate(evidence)

@@ -543,6 +543,45 @@ def test_a_swap_entered_where_the_joints_are_close_is_swapped_back():
     assert not clean(m, ms).frames.corrected.any()
 
 
+def _mirror_tilts(tilt_deg: np.ndarray, spread_deg: float = 0.0, seed: int = 0) -> Motion:
+    """LeftArm tilted by ``tilt_deg`` (≥ 0) about x, RightArm by its negative; ``spread_deg``
+    of random tilt about y and z (training: a blob around each arm's range)."""
+    rng = np.random.default_rng(seed)
+    n = tilt_deg.size
+    q = np.empty((n, 3, 4))
+    q[:, 0] = Q.identity(n)
+    for j, sign in ((1, 1.0), (2, -1.0)):
+        v = np.zeros((n, 3))
+        v[:, 0] = sign * tilt_deg
+        v[:, 1:] = spread_deg * rng.uniform(-1, 1, (n, 2))
+        q[:, j] = Q.exp_map(np.deg2rad(v))
+    return Motion(["Root", "LeftArm", "RightArm"], [-1, 0, 0], q, 1 / 100)
+
+
+def test_a_swap_entered_where_the_joints_meet_is_bounded_by_the_region_test():
+    # The arms meet (both untilted) at frame 200, where the swap starts: that toggle cannot be
+    # seen. It ends 41° apart (a strong toggle); the frames before it fail both arms' regions as
+    # they are and pass swapped back, back to where the arms meet.
+    rng = np.random.default_rng(0)
+    ms = ModelSet.train(
+        [_mirror_tilts(rng.uniform(0, 60, 4000), 10.0)], n_jobs=1, method="local", **SMALL
+    )
+    m = _mirror_tilts(30.0 - 30.0 * np.cos(2 * np.pi * np.arange(400) / 200))
+    bad = _swap(m, slice(200, 240))
+    result = clean(bad, ms)
+    table = result.frames
+    arms = table.joint != "Root"
+    fixed = table[arms & table.corrected]
+    # Frames 200-209 hold tilts below 2°, inside both regions either way: left as they are.
+    assert fixed.frame.max() == 239 and fixed.frame.min() <= 210
+    assert not table[arms & ~table.frame.between(200, 239)].corrected.any()
+    swapped_back = table[arms & table.frame.between(210, 239)]
+    assert swapped_back.corrected.all() and swapped_back.one_sided.all()
+    err = np.degrees(Q.angle(result.motion.quaternions[210:240, 1:], m.quaternions[210:240, 1:]))
+    assert err.max() < 1e-6
+    assert not clean(m, ms).frames.corrected.any()
+
+
 def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
     # The foot leaves its trained range by a slow 80° drift, entered and left through jumps
     # about different axes: removing the jumps does not bring it back, so it is motion the

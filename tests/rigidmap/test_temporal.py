@@ -243,7 +243,9 @@ def _drifting_apart(n: int = 600) -> tuple[np.ndarray, np.ndarray]:
     t = np.arange(n, dtype=float)
     apart = np.interp(t, [0.0, 200.0, 260.0, n], [12.0, 12.0, 60.0, 60.0])
     z = np.array([0.0, 0.0, 1.0])
-    return Q.exp_map(np.outer(np.deg2rad(3.0 * t), z)), Q.exp_map(np.outer(np.deg2rad(3.0 * t + apart), z))
+    return Q.exp_map(np.outer(np.deg2rad(3.0 * t), z)), Q.exp_map(
+        np.outer(np.deg2rad(3.0 * t + apart), z)
+    )
 
 
 def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
@@ -258,8 +260,8 @@ def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
     assert np.count_nonzero(levels) == 2
     # The strong toggle alone gives the shorter side of it, from the take's start.
     np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(260))
-    first, last, strong = swap_stretches(levels, np.zeros(rows.size, dtype=bool))
-    assert (first.tolist(), last.tolist(), strong.tolist()) == ([200], [259], [True])
+    first, last, evidence = swap_stretches(levels, np.zeros(rows.size, dtype=bool))
+    assert (first.tolist(), last.tolist(), evidence.tolist()) == ([200], [259], [5])
     # Without the swap neither step toggles.
     assert not toggle_levels(a, b, rows).any()
     # A stretch that borders one already taken is no candidate (its toggle bounds that one).
@@ -268,15 +270,22 @@ def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
     assert swap_stretches(levels, taken)[0].size == 0
 
 
-def test_two_weak_toggles_make_no_candidate():
+def test_swap_candidates_need_a_jumping_toggle_and_may_pass_weak_ones():
+    none = np.zeros(100, dtype=bool)
     levels = np.zeros(99, dtype=np.int8)
     levels[[20, 40]] = 1
-    assert swap_stretches(levels, np.zeros(100, dtype=bool))[0].size == 0
+    assert swap_stretches(levels, none)[0].size == 0  # two weak toggles: no evidence
     levels[40] = 2
-    first, last, strong = swap_stretches(levels, np.zeros(100, dtype=bool))
-    assert (first.tolist(), last.tolist(), strong.tolist()) == ([21], [40], [False])
+    first, last, evidence = swap_stretches(levels, none)
+    assert (first.tolist(), last.tolist(), evidence.tolist()) == ([21], [40], [3])
     # At most max_share of the frames.
-    assert swap_stretches(levels, np.zeros(100, dtype=bool), rule=TemporalRule(max_share=0.1))[0].size == 0
+    assert swap_stretches(levels, none, rule=TemporalRule(max_share=0.1))[0].size == 0
+    # A weak toggle between a jumping one and a strong one: both stretches, and the whole.
+    levels[[20, 30, 40]] = [2, 1, 3]
+    got = sorted(zip(*(v.tolist() for v in swap_stretches(levels, none)), strict=True))
+    assert got == [(21, 30, 3), (21, 40, 5), (31, 40, 4)]
+    one = swap_stretches(levels, none, rule=TemporalRule(max_merge=1))
+    assert sorted(zip(*(v.tolist() for v in one), strict=True)) == [(21, 30, 3), (31, 40, 4)]
 
 
 def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
