@@ -528,30 +528,35 @@ def _weaker_swaps(
 
     The two joints are often close where a swap starts or ends (their difference is what the
     straight step shows), or move fast: then that toggle is weak. A stretch between two
-    consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when one of
-    them is strong and the region test fails no more of its frames swapped back than as they are,
-    or when one of them jumps and swapping back removes at least ``excursion_failing_share`` of
-    the stretch's region-test failures; the stretches with the strongest toggles first, then
+    consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when both
+    jump and one is strong (temporal evidence, as for two strong toggles), when one is strong and
+    the region test fails no more of its frames swapped back than as they are, or when one jumps
+    and swapping back removes at least ``excursion_failing_share`` of the stretch's region-test
+    failures; the stretches with the strongest toggles first, then
     shortest first, no overlaps, each toggle bounding one stretch."""
     used = np.zeros(levels.size, dtype=bool)
     used[np.flatnonzero(sw[:-1] != sw[1:])] = True  # toggles of the stretches already taken
     first, last, evidence = swap_stretches(levels, sw, rule=rule)
+    low = np.minimum(levels[first - 1], levels[last])
     strong = np.maximum(levels[first - 1], levels[last]) == TOGGLE_STRONG
     # The strongest toggles first, then the shortest stretch (a few candidates per pair).
     for i in np.lexsort((last - first, -evidence)).tolist():
         lo, hi = int(first[i]) - 1, int(last[i])
         if used[lo] or used[hi] or sw[first[i] : last[i] + 1].any():
             continue
-        as_is, back = (int(v.sum()) for v in fails(np.arange(first[i], last[i] + 1)))
-        # Without a strong toggle the region test must carry the evidence: swapping back
-        # removes at least the share of the failures that makes an excursion a glitch (two
-        # close joints moving fast toggle weakly at many steps, and fail as often either way).
-        removed = as_is - back
-        if (strong[i] and back <= as_is) or (
-            removed > 0 and removed >= rule.excursion_failing_share * as_is
-        ):
-            sw[first[i] : last[i] + 1] = True
-            used[lo] = used[hi] = True
+        if not (strong[i] and low[i] >= TOGGLE_JUMP):  # else both jump: temporal evidence
+            as_is, back = (int(v.sum()) for v in fails(np.arange(first[i], last[i] + 1)))
+            # Without two jumping toggles the region test must carry the evidence: with one
+            # strong, it must not fail more frames swapped back; else swapping back removes at
+            # least the share of the failures that makes an excursion a glitch (two close
+            # joints moving fast toggle weakly at many steps, and fail as often either way).
+            removed = as_is - back
+            if not (strong[i] and back <= as_is) and not (
+                removed > 0 and removed >= rule.excursion_failing_share * as_is
+            ):
+                continue
+        sw[first[i] : last[i] + 1] = True
+        used[lo] = used[hi] = True
     return used
 
 

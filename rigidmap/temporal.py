@@ -156,9 +156,11 @@ _WORDS_AFTER = {
     "swap": "mirror joints (by name) that jump at the same step, each landing where the other was "
     "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
     "frames is swapped back and corrected; a stretch between a toggle and a weaker one (crossing "
-    "over shorter than going straight; the joints close there, or fast) where the region test "
-    "fails no more of its frames swapped back (one toggle strong), or where swapping back removes "
-    ">= excursion_failing_share of its failures (one jumping), shortest first; one that runs to the take's edge (one toggle: one-sided) only where the region test "
+    "over shorter than going straight; the joints close there, or fast; up to max_merge toggles "
+    "apart): both jumping, one strong; or the region test fails no more of its frames swapped "
+    "back (one strong), or swapping back removes >= excursion_failing_share of its failures (one "
+    "jumping); strongest first, then shortest; beside a jumping toggle left unpaired, the frames "
+    "that fail both regions as they are and pass swapped back (one-sided); one that runs to the take's edge (one toggle: one-sided) only where the region test "
     "fails fewer of its frames swapped back than as they are",
 }
 
