@@ -587,15 +587,18 @@ def _region_bounded_swaps(
             at = start + side * np.arange(reach)
             hit = np.flatnonzero(sw[at])
             at = at[: hit[0]] if hit.size else at
-            if at.size == 0:
-                continue
-            as_is, back = fails(at)
-            helps = (back == 0) & (as_is > 0)  # it fails as it is and passes swapped back
-            stop = int(np.argmin(helps)) if not helps.all() else helps.size
-            if stop == 0:
-                continue
-            removed = int((as_is[:stop] - back[:stop]).sum())
-            if best is None or removed > best[0]:
+            stop, removed = 0, 0
+            # In growing chunks: the run usually ends within a few frames of a long take.
+            while stop < at.size:
+                chunk = at[stop : stop + max(16, stop)]
+                as_is, back = fails(chunk)
+                helps = (back == 0) & (as_is > 0)  # fails as it is and passes swapped back
+                good = int(np.argmin(helps)) if not helps.all() else helps.size
+                removed += int(as_is[:good].sum())
+                stop += good
+                if good < chunk.size:
+                    break
+            if stop and (best is None or removed > best[0]):
                 lo, hi = sorted((int(at[0]), int(at[stop - 1])))
                 best = (removed, lo, hi)
         if best is not None:
