@@ -472,11 +472,10 @@ def _labelling_swaps(
         both = motion.valid[:, ja] & motion.valid[:, jb]
         both &= np.isfinite(qa).all(axis=1) & np.isfinite(qb).all(axis=1)
         rows = np.flatnonzero(both)
-        levels = toggle_levels(qa[rows], qb[rows], rows, rule=rule)
-        sw = swapped_frames(qa[rows], qb[rows], rows, rule=rule, levels=levels)
-        ma, mb = models[names[ka]], models[names[kb]]
-
-        fails = functools.partial(_pair_fails, qa[rows], qb[rows], ma, mb)
+        a, b = qa[rows], qb[rows]
+        levels = toggle_levels(a, b, rows, rule=rule)
+        sw = swapped_frames(a, b, rows, rule=rule, levels=levels)
+        fails = functools.partial(_pair_fails, a, b, models[names[ka]], models[names[kb]])
         # A stretch to the take's edge has one toggle: a weaker toggle inside it (or beyond
         # its toggle) may be the other end of the swap, so stretches between two toggles are
         # tried first; the edge stretch is kept only where its toggle is not one of theirs and
