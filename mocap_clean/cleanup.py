@@ -35,7 +35,6 @@ from rigidmap.temporal import (
     excursions,
     has_strong_step,
     swap_stretches,
-    swapped_frames,
     toggle_levels,
 )
 
@@ -474,25 +473,13 @@ def _labelling_swaps(
         rows = np.flatnonzero(both)
         a, b = qa[rows], qb[rows]
         levels = toggle_levels(a, b, rows, rule=rule)
-        sw = swapped_frames(a, b, rows, rule=rule, levels=levels)
+        if not (levels >= TOGGLE_JUMP).any():
+            continue
         fails = functools.partial(_pair_fails, a, b, models[names[ka]], models[names[kb]])
-        # A stretch to the take's edge has one toggle: a weaker toggle inside it (or beyond
-        # its toggle) may be the other end of the swap, so stretches between two toggles are
-        # tried first; the edge stretch is kept only where its toggle is not one of theirs and
-        # the region test fails fewer of its frames swapped back than as they are.
-        runs = [_edge_run(sw, end) for end in (0, -1) if sw[end]]
-        for run in runs:
-            sw[run] = False
-        used = _weaker_swaps(sw, levels, fails, rule)
+        sw = np.zeros(rows.size, dtype=bool)
         edge = np.zeros(rows.size, dtype=bool)
-        for run in runs:
-            toggle = run.stop - 1 if run.start == 0 else run.start - 1
-            if used[toggle]:
-                continue
-            fail_as_is, fail_back = fails(np.arange(run.start, run.stop))
-            if fail_back.sum() < fail_as_is.sum():
-                sw[run] = edge[run] = True
-                used[toggle] = True
+        used = _paired_swaps(sw, levels, fails, rule)
+        _edge_swaps(sw, edge, levels, used, fails, rule)
         _region_bounded_swaps(sw, edge, levels, used, fails, rule)
         if sw.any():
             mask = np.zeros(motion.n_frames, dtype=bool)
@@ -516,47 +503,75 @@ def _pair_fails(
     return as_is, back
 
 
-def _weaker_swaps(
+def _paired_swaps(
     sw: np.ndarray,
     levels: np.ndarray,
     fails: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     rule: TemporalRule,
 ) -> np.ndarray:
-    """Add to ``sw`` (in place) the swaps whose second toggle is weaker than the strong test;
-    return the steps (shape ``(n - 1,)``, bool) that bound a swapped stretch.
+    """Mark in ``sw`` (in place) the swapped stretches between two toggles; return the steps
+    (shape ``(n - 1,)``, bool) that bound one.
 
-    The two joints are often close where a swap starts or ends (their difference is what the
-    straight step shows), or move fast: then that toggle is weak. A stretch between two
-    consecutive toggles (:func:`rigidmap.temporal.swap_stretches`) is swapped back when both
-    jump and one is strong (temporal evidence, as for two strong toggles), when one is strong and
-    the region test fails no more of its frames swapped back than as they are, or when one jumps
-    and swapping back removes at least ``excursion_failing_share`` of the stretch's region-test
-    failures; the stretches with the strongest toggles first, then
-    shortest first, no overlaps, each toggle bounding one stretch."""
+    A candidate (:func:`rigidmap.temporal.swap_stretches`) is a swap when both its toggles jump
+    and one is strong (temporal evidence alone); when one is strong and the other weak (the two
+    joints close at that step, or fast) and the region test fails no more of its frames swapped
+    back than as they are; otherwise when swapping back removes at least
+    ``excursion_failing_share`` of its region-test failures (two close joints moving fast toggle
+    weakly at many steps, and fail as often either way). Taken without overlaps, each toggle
+    bounding one stretch: the strongest toggles first, then the stretch whose region failures
+    swapping back removes most, then the shortest (a missed toggle does not turn the rest of the
+    take over, as counting toggles would)."""
     used = np.zeros(levels.size, dtype=bool)
-    used[np.flatnonzero(sw[:-1] != sw[1:])] = True  # toggles of the stretches already taken
-    first, last, evidence = swap_stretches(levels, sw, rule=rule)
-    low = np.minimum(levels[first - 1], levels[last])
-    strong = np.maximum(levels[first - 1], levels[last]) == TOGGLE_STRONG
-    # The strongest toggles first, then the shortest stretch (a few candidates per pair).
-    for i in np.lexsort((last - first, -evidence)).tolist():
+    first, last, low, high = swap_stretches(levels, rule=rule)
+    if first.size == 0:
+        return used
+    temporal = (high == TOGGLE_STRONG) & (low >= TOGGLE_JUMP)
+    removed = np.zeros(first.size, dtype=np.int64)
+    ok = temporal.copy()
+    for i in np.flatnonzero(~temporal).tolist():  # a few candidates per pair
+        as_is, back = (int(v.sum()) for v in fails(np.arange(first[i], last[i] + 1)))
+        removed[i] = as_is - back
+        ok[i] = (high[i] == TOGGLE_STRONG and back <= as_is) or (
+            removed[i] > 0 and removed[i] >= rule.excursion_failing_share * as_is
+        )
+    order = np.lexsort((last - first, -removed, -(low + high)))
+    for i in order[ok[order]].tolist():
         lo, hi = int(first[i]) - 1, int(last[i])
         if used[lo] or used[hi] or sw[first[i] : last[i] + 1].any():
             continue
-        if not (strong[i] and low[i] >= TOGGLE_JUMP):  # else both jump: temporal evidence
-            as_is, back = (int(v.sum()) for v in fails(np.arange(first[i], last[i] + 1)))
-            # Without two jumping toggles the region test must carry the evidence: with one
-            # strong, it must not fail more frames swapped back; else swapping back removes at
-            # least the share of the failures that makes an excursion a glitch (two close
-            # joints moving fast toggle weakly at many steps, and fail as often either way).
-            removed = as_is - back
-            if not (strong[i] and back <= as_is) and not (
-                removed > 0 and removed >= rule.excursion_failing_share * as_is
-            ):
-                continue
         sw[first[i] : last[i] + 1] = True
         used[lo] = used[hi] = True
     return used
+
+
+def _edge_swaps(
+    sw: np.ndarray,
+    edge: np.ndarray,
+    levels: np.ndarray,
+    used: np.ndarray,
+    fails: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    rule: TemporalRule,
+) -> None:
+    """Mark in ``sw`` and ``edge`` (in place) a swap from the take's start to its first unpaired
+    strong toggle, or from its last to the end: one toggle (one-sided evidence). It may be a
+    swap from the start (or to the end), or the other toggle was missed and the stretch is clean
+    motion: it is swapped back only where the region test then fails fewer of its frames (over
+    both joints) than as it is, up to ``max_share`` of the frames."""
+    n = sw.size
+    free = np.flatnonzero((levels == TOGGLE_STRONG) & ~used)
+    if free.size == 0:
+        return
+    runs = [
+        (int(free[0]), slice(0, int(free[0]) + 1)),
+        (int(free[-1]), slice(int(free[-1]) + 1, n)),
+    ]
+    for t, r in sorted(runs, key=lambda tr: tr[1].stop - tr[1].start):  # the shorter side first
+        if used[t] or r.stop - r.start > rule.max_share * n or sw[r].any():
+            continue
+        as_is, back = fails(np.arange(r.start, r.stop))
+        if back.sum() < as_is.sum():
+            sw[r] = edge[r] = True
+            used[t] = True
 
 
 def _region_bounded_swaps(
@@ -603,14 +618,6 @@ def _region_bounded_swaps(
         if best is not None:
             sw[best[1] : best[2] + 1] = edge[best[1] : best[2] + 1] = True
             used[s] = True
-
-
-def _edge_run(flags: np.ndarray, end: int) -> slice:
-    """The run of True values of ``flags`` that starts at its first (``end=0``) or ends at its
-    last (``end=-1``) value, which must be True."""
-    off = np.flatnonzero(~flags if end == 0 else ~flags[::-1])
-    length = int(off[0]) if off.size else flags.size
-    return slice(0, length) if end == 0 else slice(flags.size - length, flags.size)
 
 
 def _node_coverage(rm: object, node: np.ndarray | None, x: np.ndarray) -> float:

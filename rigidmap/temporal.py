@@ -656,49 +656,57 @@ def toggle_levels(
 
 
 def swap_stretches(
-    levels: np.ndarray, taken: np.ndarray, *, rule: TemporalRule = TemporalRule()
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Stretches between two toggles that :func:`swapped_frames` did not take: the candidates
-    for a swap whose other toggle is weaker (the two joints close at that step, or both moving
-    fast).
+    levels: np.ndarray, *, rule: TemporalRule = TemporalRule()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The candidate stretches of a labelling swap between two toggles (:func:`toggle_levels`).
 
-    A candidate is bounded by two steps of level ``TOGGLE_WEAK`` or above, one of them
-    ``TOGGLE_JUMP`` or above, with fewer than ``max_merge`` such steps between them (a weak
-    toggle inside a swapped stretch is two fast joints crossing by chance), holds none of the
-    frames ``taken`` nor borders them, and is at most ``max_share`` of the frames (the labels are
-    right most of the time). Whether it is a swap is for the caller to decide (with one toggle
-    strong, the region test must not fail more of its frames swapped back; otherwise swapping
-    back must remove at least ``excursion_failing_share`` of its failures).
+    A swap's two toggles need not both pass the strong test: where the two joints are close, or
+    fast, one of them is weaker. Candidates: each two consecutive toggles of level
+    ``TOGGLE_JUMP`` or above (weak ones between them are two fast joints crossing by chance),
+    and each such toggle with each of the ``max_merge`` nearest ``TOGGLE_WEAK`` toggles on either
+    side of it (before the next jumping one); at most ``max_share`` of the frames (the labels are
+    right most of the time). Which are swaps is for the caller to decide (shortest first among
+    the strongest, each toggle bounding one stretch, the region test where the toggles alone do
+    not suffice).
 
     Parameters
     ----------
     levels : ndarray of int, shape (n - 1,)
         From :func:`toggle_levels`.
-    taken : ndarray of bool, shape (n,)
-        Frames already swapped back (:func:`swapped_frames` and what the caller kept of it).
     rule : TemporalRule
 
     Returns
     -------
     first, last : ndarray of int
-        Positions of each candidate's first and last frame (candidates may overlap).
-    evidence : ndarray of int
-        The sum of its two toggles' levels (``TOGGLE_WEAK + TOGGLE_JUMP`` up).
+        Positions of each candidate's first and last frame (candidates overlap).
+    low, high : ndarray of int
+        The levels of its weaker and its stronger toggle.
     """
-    t = np.flatnonzero(levels >= TOGGLE_WEAK)
-    none = np.zeros(0, dtype=np.int64)
-    within = np.concatenate([[0], np.cumsum(taken)])
-    firsts, lasts, evidence = [none], [none], [none]
-    for d in range(1, rule.max_merge + 1):
-        if t.size <= d:
-            break
-        lo, hi = t[:-d], t[d:]  # step s joins frames s and s + 1: the stretch is lo + 1 .. hi
-        first, last = lo + 1, hi
-        # Its frames are free, and neither toggle bounds a stretch already taken.
-        free = (within[last + 1] - within[first] == 0) & ~taken[lo] & ~taken[hi + 1]
-        top = np.maximum(levels[lo], levels[hi])
-        ok = free & (top >= TOGGLE_JUMP) & (last - first + 1 <= rule.max_share * taken.size)
-        firsts.append(first[ok])
-        lasts.append(last[ok])
-        evidence.append((levels[lo] + levels[hi])[ok].astype(np.int64))
-    return np.concatenate(firsts), np.concatenate(lasts), np.concatenate(evidence)
+    n = levels.size + 1
+    jumps = np.flatnonzero(levels >= TOGGLE_JUMP)
+    weak = np.flatnonzero(levels == TOGGLE_WEAK)
+    lo = [jumps[:-1]]
+    hi = [jumps[1:]]
+    if jumps.size and weak.size:
+        at = np.searchsorted(weak, jumps)  # the weak toggles after each jumping one start here
+        before = np.concatenate([[-1], jumps[:-1]])
+        after = np.concatenate([jumps[1:], [n]])
+        for d in range(1, rule.max_merge + 1):
+            i = at - d  # the d-th weak toggle before
+            ok = i >= 0
+            w = weak[np.maximum(i, 0)]
+            ok &= w > before
+            lo.append(w[ok])
+            hi.append(jumps[ok])
+            i = at + d - 1  # the d-th weak toggle after
+            ok = i < weak.size
+            w = weak[np.minimum(i, weak.size - 1)]
+            ok &= w < after
+            lo.append(jumps[ok])
+            hi.append(w[ok])
+    lo_s, hi_s = np.concatenate(lo).astype(np.int64), np.concatenate(hi).astype(np.int64)
+    # Step s joins frames s and s + 1: the stretch is lo + 1 .. hi.
+    keep = hi_s - lo_s <= rule.max_share * n
+    lo_s, hi_s = lo_s[keep], hi_s[keep]
+    a, b = levels[lo_s].astype(np.int64), levels[hi_s].astype(np.int64)
+    return lo_s + 1, hi_s, np.minimum(a, b), np.maximum(a, b)

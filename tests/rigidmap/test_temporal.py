@@ -260,32 +260,37 @@ def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
     assert np.count_nonzero(levels) == 2
     # The strong toggle alone gives the shorter side of it, from the take's start.
     np.testing.assert_array_equal(np.flatnonzero(swapped_frames(sa, sb, rows)), np.arange(260))
-    first, last, evidence = swap_stretches(levels, np.zeros(rows.size, dtype=bool))
-    assert (first.tolist(), last.tolist(), evidence.tolist()) == ([200], [259], [5])
+    first, last, low, high = swap_stretches(levels)
+    assert (first.tolist(), last.tolist(), low.tolist(), high.tolist()) == ([200], [259], [2], [3])
     # Without the swap neither step toggles.
     assert not toggle_levels(a, b, rows).any()
-    # A stretch that borders one already taken is no candidate (its toggle bounds that one).
-    taken = np.zeros(rows.size, dtype=bool)
-    taken[260:300] = True
-    assert swap_stretches(levels, taken)[0].size == 0
 
 
-def test_swap_candidates_need_a_jumping_toggle_and_may_pass_weak_ones():
-    none = np.zeros(100, dtype=bool)
+def _candidates(levels: np.ndarray, **rule) -> list[tuple[int, int, int, int]]:
+    return sorted(
+        zip(*(v.tolist() for v in swap_stretches(levels, rule=TemporalRule(**rule))), strict=True)
+    )
+
+
+def test_swap_candidates_need_a_jumping_toggle():
     levels = np.zeros(99, dtype=np.int8)
     levels[[20, 40]] = 1
-    assert swap_stretches(levels, none)[0].size == 0  # two weak toggles: no evidence
+    assert _candidates(levels) == []  # two weak toggles: no evidence
     levels[40] = 2
-    first, last, evidence = swap_stretches(levels, none)
-    assert (first.tolist(), last.tolist(), evidence.tolist()) == ([21], [40], [3])
-    # At most max_share of the frames.
-    assert swap_stretches(levels, none, rule=TemporalRule(max_share=0.1))[0].size == 0
-    # A weak toggle between a jumping one and a strong one: both stretches, and the whole.
-    levels[[20, 30, 40]] = [2, 1, 3]
-    got = sorted(zip(*(v.tolist() for v in swap_stretches(levels, none)), strict=True))
-    assert got == [(21, 30, 3), (21, 40, 5), (31, 40, 4)]
-    one = swap_stretches(levels, none, rule=TemporalRule(max_merge=1))
-    assert sorted(zip(*(v.tolist() for v in one), strict=True)) == [(21, 30, 3), (31, 40, 4)]
+    assert _candidates(levels) == [(21, 40, 1, 2)]
+    assert _candidates(levels, max_share=0.1) == []  # at most max_share of the frames
+
+
+def test_swap_candidates_pair_jumping_toggles_and_their_nearest_weak_ones():
+    levels = np.zeros(199, dtype=np.int8)
+    levels[[10, 20, 30, 40, 50, 60, 70, 80]] = [1, 1, 3, 1, 1, 1, 3, 1]
+    got = _candidates(levels, max_merge=2)
+    # The two strong toggles pair whatever weak ones lie between; each pairs with its two
+    # nearest weak ones on either side, not past the other.
+    assert got == [
+        (11, 30, 1, 3), (21, 30, 1, 3), (31, 40, 1, 3), (31, 50, 1, 3), (31, 70, 3, 3),
+        (51, 70, 1, 3), (61, 70, 1, 3), (71, 80, 1, 3),
+    ]  # fmt: skip
 
 
 def test_motion_that_speeds_up_past_its_neighbours_is_not_an_excursion():
