@@ -517,10 +517,11 @@ def _paired_swaps(
     joints close at that step, or fast) and the region test fails no more of its frames swapped
     back than as they are; otherwise when swapping back removes at least
     ``excursion_failing_share`` of its region-test failures (two close joints moving fast toggle
-    weakly at many steps, and fail as often either way). Taken without overlaps, each toggle
-    bounding one stretch: the strongest toggles first, then the stretch whose region failures
-    swapping back removes most, then the shortest (a missed toggle does not turn the rest of the
-    take over, as counting toggles would)."""
+    weakly at many steps, and fail as often either way). Of these, the set without overlaps
+    (each toggle bounding one stretch) whose toggles are strongest in all, then whose region
+    failures swapping back removes most, then shortest (:func:`_best_pairing`): every toggle
+    explained where it can be, and a missed toggle does not turn the rest of the take over, as
+    counting toggles would."""
     used = np.zeros(levels.size, dtype=bool)
     first, last, low, high = swap_stretches(levels, rule=rule)
     if first.size == 0:
@@ -534,14 +535,39 @@ def _paired_swaps(
         ok[i] = (high[i] == TOGGLE_STRONG and back <= as_is) or (
             removed[i] > 0 and removed[i] >= rule.excursion_failing_share * as_is
         )
-    order = np.lexsort((last - first, -removed, -(low + high)))
-    for i in order[ok[order]].tolist():
-        lo, hi = int(first[i]) - 1, int(last[i])
-        if used[lo] or used[hi] or sw[first[i] : last[i] + 1].any():
-            continue
-        sw[first[i] : last[i] + 1] = True
+    for i in _best_pairing(first[ok] - 1, last[ok], (low + high)[ok], removed[ok]):
+        lo, hi = int(first[ok][i]) - 1, int(last[ok][i])
+        sw[lo + 1 : hi + 1] = True
         used[lo] = used[hi] = True
     return used
+
+
+def _best_pairing(
+    lo: np.ndarray, hi: np.ndarray, evidence: np.ndarray, removed: np.ndarray
+) -> list[int]:
+    """The candidates (toggle steps ``lo`` < ``hi``) to take: no two overlapping or sharing a
+    toggle, the largest total ``evidence``, then ``removed``, then the fewest frames (weighted
+    interval scheduling; a few candidates per pair, so a loop)."""
+    order = np.argsort(hi, kind="stable")
+    lo, hi = lo[order], hi[order]
+    # prev[i]: how many candidates (in ``hi`` order) end before candidate i starts.
+    prev = np.searchsorted(hi, lo, side="left")
+    best: list[tuple[int, int, int]] = [(0, 0, 0)]
+    take: list[bool] = []
+    for i in range(lo.size):
+        e, r, f = best[int(prev[i])]
+        with_i = (e + int(evidence[order[i]]), r + int(removed[order[i]]), f - int(hi[i] - lo[i]))
+        take.append(with_i > best[i])
+        best.append(max(with_i, best[i]))
+    out: list[int] = []
+    i = lo.size
+    while i > 0:
+        if take[i - 1]:
+            out.append(int(order[i - 1]))
+            i = int(prev[i - 1])
+        else:
+            i -= 1
+    return out
 
 
 def _edge_swaps(

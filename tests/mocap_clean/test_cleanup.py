@@ -543,6 +543,24 @@ def test_a_swap_entered_where_the_joints_are_close_is_swapped_back():
     assert not clean(m, ms).frames.corrected.any()
 
 
+def test_two_swaps_of_a_pair_with_one_toggle_weak_are_both_swapped_back():
+    # Swaps 300-359 (entered 12° apart: no strong toggle) and 400-439: counting the strong
+    # toggles alone would take the clean frames 360-399 between them for the swapped ones.
+    t = np.arange(600, dtype=float)
+    apart = np.interp(t, [0.0, 300.0, 360.0, 600.0], [12.0, 12.0, 60.0, 60.0])
+    ms = ModelSet.train([_tilted_turns(4000, 0)], n_jobs=1, method="local", **SMALL)
+    m = _turning_arms(600, apart)
+    bad = _swap(_swap(m, slice(300, 360)), slice(400, 440))
+    result = clean(bad, ms)
+    table = result.frames
+    arms = table.joint != "Root"
+    swapped = table.frame.between(300, 359) | table.frame.between(400, 439)
+    assert table[arms & swapped].corrected.all()
+    assert not table[arms & ~swapped].corrected.any()
+    err = np.degrees(Q.angle(result.motion.quaternions[:, 1:], m.quaternions[:, 1:]))
+    assert err.max() < 1e-6
+
+
 def _mirror_tilts(tilt_deg: np.ndarray, spread_deg: float = 0.0, seed: int = 0) -> Motion:
     """LeftArm tilted by ``tilt_deg`` (≥ 0) about x, RightArm by its negative; ``spread_deg``
     of random tilt about y and z (training: a blob around each arm's range)."""
