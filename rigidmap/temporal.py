@@ -153,15 +153,17 @@ _WORDS_AFTER = {
     "corrected only when the user asks (clean(novel='correct'))",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
     "across the run, then the map's correction for what still fails the test",
-    "swap": "mirror joints (by name) that jump at the same step, each landing where the other was "
-    "going (cross steps within the allowed steps): the labels toggle; the state held by fewer "
-    "frames is swapped back and corrected; a stretch between a toggle and a weaker one (crossing "
-    "over shorter than going straight; the joints close there, or fast; up to max_merge toggles "
-    "apart): both jumping, one strong; or the region test fails no more of its frames swapped "
-    "back (one strong), or swapping back removes >= excursion_failing_share of its failures (one "
-    "jumping); strongest first, then shortest; beside a jumping toggle left unpaired, the frames "
-    "that fail both regions as they are and pass swapped back (one-sided); one that runs to the take's edge (one toggle: one-sided) only where the region test "
-    "fails fewer of its frames swapped back than as they are",
+    "swap": "mirror joints (by name): a step toggles the labels where crossing over is an "
+    "allowed step and shorter than going straight (weak), besides one track jumps and going "
+    "straight is longer by more than an allowed step (jumping), besides crossing over is "
+    "jump_factor times shorter (strong); stretches between two jumping toggles, or a jumping one "
+    "and one of its max_merge nearest weak ones, are swapped back where both jump and one is "
+    "strong, or the region test fails no more of their frames swapped back (one strong) or "
+    "swapping back removes >= excursion_failing_share of their failures; of these the set without "
+    "overlaps with the strongest toggles in all, then the most failures removed, then the fewest "
+    "frames; then one-sided: a stretch to the take's edge from an unpaired strong toggle where the "
+    "region test fails fewer of its frames swapped back, and beside an unpaired jumping toggle the "
+    "frames that fail both regions as they are and pass swapped back",
 }
 
 
