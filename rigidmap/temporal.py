@@ -633,28 +633,43 @@ def toggle_levels(
     n = a.shape[0]
     if n < 2:
         return np.zeros(0, dtype=np.int8)
-    a, b = Q.make_continuous(a), Q.make_continuous(b)
+    levels = np.zeros(n - 1, dtype=np.int8)
+    step_a = np.degrees(Q.angle(a[:-1], a[1:]))
+    step_b = np.degrees(Q.angle(b[:-1], b[1:]))
+    # Only steps where both tracks move by more than the floor can toggle: the rest of the
+    # test on those alone (a small share of a take's steps).
+    at = np.flatnonzero(
+        (np.diff(rows) == 1) & (step_a > rule.jump_min_deg) & (step_b > rule.jump_min_deg)
+    )
+    if at.size == 0:
+        return levels
     steps, taus = [], []
-    for p in (a, b):
-        step = np.degrees(Q.angle(p[:-1], p[1:]))
-        typical = np.nan_to_num(_nanmedian_rows(_windows(step, rule.step_neighbours)))
-        steps.append(step)
+    for step in (step_a, step_b):
+        typical = np.nan_to_num(_nanmedian_rows(_windows_at(step, at, rule.step_neighbours)))
+        steps.append(step[at])
         taus.append(np.maximum(rule.jump_min_deg, rule.jump_factor * typical))
     # Crossing over continues the other track: an allowed step of either joint's motion.
     allowed = np.maximum(*taus)
-    over_ab = np.degrees(Q.angle(a[:-1], b[1:]))
-    over_ba = np.degrees(Q.angle(b[:-1], a[1:]))
+    over_ab = np.degrees(Q.angle(a[at], b[at + 1]))
+    over_ba = np.degrees(Q.angle(b[at], a[at + 1]))
     straight, over = steps[0] + steps[1], over_ab + over_ba
-    weak = np.diff(rows) == 1
-    weak &= (steps[0] > rule.jump_min_deg) & (steps[1] > rule.jump_min_deg)
-    weak &= (over_ab <= allowed) & (over_ba <= allowed) & (over < straight)
+    weak = (over_ab <= allowed) & (over_ba <= allowed) & (over < straight)
     # Besides, going straight is longer than crossing over by more than an allowed step: the
     # difference is more than the motion could make (two fast joints close to each other
     # differ by less).
     jumping = weak & ((steps[0] > taus[0]) | (steps[1] > taus[1]))
     strong = jumping & (straight > rule.jump_factor * over)
     jump = strong | (jumping & (straight - over > allowed))
-    return (weak.astype(np.int8) + jump + strong).astype(np.int8)
+    levels[at] = weak.astype(np.int8) + jump + strong
+    return levels
+
+
+def _windows_at(per: np.ndarray, at: np.ndarray, h: int) -> np.ndarray:
+    """The rows ``at`` of ``_windows(per, h)`` without building the others."""
+    offsets = np.concatenate([np.arange(-h, 0), np.arange(1, h + 1)])
+    idx = at[:, None] + offsets
+    inside = (idx >= 0) & (idx < per.size)
+    return np.where(inside, per[np.clip(idx, 0, per.size - 1)], np.nan)
 
 
 def swap_stretches(
