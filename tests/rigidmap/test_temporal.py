@@ -12,6 +12,7 @@ import pytest
 from rigidmap import quaternion as Q
 from rigidmap.temporal import (
     TemporalRule,
+    _windows,
     corrected_excursions,
     excursion_offsets,
     excursions,
@@ -264,6 +265,46 @@ def test_a_swap_whose_entry_toggle_is_weak_is_a_candidate_stretch():
     assert (first.tolist(), last.tolist(), low.tolist(), high.tolist()) == ([200], [259], [2], [3])
     # Without the swap neither step toggles.
     assert not toggle_levels(a, b, rows).any()
+
+
+def _levels_reference(a: np.ndarray, b: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """toggle_levels written out over every step (the typical steps from the full windows)."""
+    rule = TemporalRule()
+    steps = [np.degrees(Q.angle(p[:-1], p[1:])) for p in (a, b)]
+    taus = []
+    for step in steps:
+        window = _windows(step, rule.step_neighbours)
+        typical = np.array(
+            [np.median(w[~np.isnan(w)]) if (~np.isnan(w)).any() else 0.0 for w in window]
+        )
+        taus.append(np.maximum(rule.jump_min_deg, rule.jump_factor * typical))
+    allowed = np.maximum(*taus)
+    over_ab, over_ba = (np.degrees(Q.angle(p[:-1], q[1:])) for p, q in ((a, b), (b, a)))
+    straight, over = steps[0] + steps[1], over_ab + over_ba
+    weak = (np.diff(rows) == 1) & (steps[0] > 5.0) & (steps[1] > 5.0)
+    weak &= (over_ab <= allowed) & (over_ba <= allowed) & (over < straight)
+    jumping = weak & ((steps[0] > taus[0]) | (steps[1] > taus[1]))
+    strong = jumping & (straight > 4.0 * over)
+    jump = strong | (jumping & (straight - over > allowed))
+    return weak.astype(int) + jump + strong
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_toggle_levels_match_the_test_written_out(seed):
+    rng = np.random.default_rng(seed)
+    n = 400
+    a = _wander(n, seed=seed, deg_per_frame=rng.uniform(1, 20))
+    b = Q.multiply(
+        _wander(n, seed=seed + 50, deg_per_frame=rng.uniform(1, 20)),
+        _offset(Q.identity(1), 0, rng.uniform(5, 60))[0],
+    )
+    for start in rng.integers(0, n - 40, size=4):  # a few swaps
+        stop = start + int(rng.integers(2, 40))
+        a[start:stop], b[start:stop] = b[start:stop].copy(), a[start:stop].copy()
+    rows = np.flatnonzero(rng.random(n) > 0.03)  # gaps
+    got = toggle_levels(a[rows], b[rows], rows)
+    np.testing.assert_array_equal(got, _levels_reference(a[rows], b[rows], rows))
+    assert (got > 0).any()
 
 
 def _candidates(levels: np.ndarray, **rule) -> list[tuple[int, int, int, int]]:
