@@ -104,9 +104,11 @@ _CLEAN_WORDS = ("tested", "gaps", "valid", "invalid", "corrected", "unresolved",
                 "poor_coverage")  # fmt: skip
 _REPORT_WORDS = (*_CLEAN_WORDS, "node_coverage", "threshold")
 _TRAIN_WORDS = ("threshold", "training_frames", "patterns", "epochs", "converged")
-#: rigidmap.RigidMap's defaults and the nodes of a near-constant joint
+#: rigidmap.RigidMap's defaults (the paper's method), the local method's
+#: (mocap_clean.training.LOCAL_MAP_DEFAULTS) and the nodes of a near-constant joint
 #: (mocap_clean.training.CONSTANT_MAX_NODES), for --help without importing them (a test checks)
-_MAP_DEFAULTS = {"n_nodes": 2000, "max_epochs": 30, "constant_max_nodes": 64}
+_MAP_DEFAULTS = {"n_nodes": 2000, "max_epochs": 30, "local_n_nodes": 250, "local_max_epochs": 10,
+                 "constant_max_nodes": 64}  # fmt: skip
 
 
 # -------------------------------------------------------------------------------- helpers
@@ -348,15 +350,17 @@ def train(
     nodes: Annotated[
         int | None,
         typer.Option(
-            help=f"Map nodes per joint (n_nodes; default {_MAP_DEFAULTS['n_nodes']}, at most "
+            help=f"Map nodes per joint (n_nodes; default {_MAP_DEFAULTS['local_n_nodes']} with "
+            f"the local method, {_MAP_DEFAULTS['n_nodes']} with the paper's, at most "
             f"{_MAP_DEFAULTS['constant_max_nodes']} for a joint that barely moves)."
         ),
     ] = None,
     epochs: Annotated[
         int | None,
         typer.Option(
-            help=f"Most training epochs (max_epochs; default {_MAP_DEFAULTS['max_epochs']}); "
-            "training stops earlier once converged."
+            help=f"Most training epochs (max_epochs; default {_MAP_DEFAULTS['local_max_epochs']} "
+            f"with the local method, {_MAP_DEFAULTS['max_epochs']} with the paper's); training "
+            "stops earlier once converged."
         ),
     ] = None,
     layout: Annotated[str | None, typer.Option(help="Node layout on S³ (e.g. superfib).")] = None,

@@ -9,8 +9,8 @@ Per joint (:meth:`mocap_clean.models.ModelSet.train` does this for every modelle
    over the concatenated frames (``floor(k·n/max_patterns)``): deterministic, independent of the seed,
    and it keeps the whole time range of every file;
 4. train the estimator of the method (:func:`build_map`: ``rigidmap.default_estimator(seed=...,
-   **map_params)`` for ``"local"``, ``rigidmap.RigidMap(seed=..., **map_params)`` for ``"paper"``);
-   the per-joint seed (:func:`joint_seed`) is derived from ``seed`` and the joint's name, so results
+   **map_params)`` for ``"local"``, its map smaller by default (:data:`LOCAL_MAP_DEFAULTS`),
+   ``rigidmap.RigidMap(seed=..., **map_params)`` for ``"paper"``); the per-joint seed (:func:`joint_seed`) is derived from ``seed`` and the joint's name, so results
    do not depend on ``n_jobs`` or on which joints are trained.
 
 Nearly constant joints (the spread — the largest angle of a training frame from the reference — is
@@ -56,6 +56,7 @@ __all__ = [
     "CONSTANT_MAX_PATTERNS",
     "CONSTANT_SPREAD_DEG",
     "CONSTANT_THRESHOLD_FLOOR_DEG",
+    "LOCAL_MAP_DEFAULTS",
     "METHODS",
     "POOLS",
     "JointTask",
@@ -80,6 +81,13 @@ CONSTANT_MAX_PATTERNS = 256
 
 #: The methods a model set is trained with: the local boundary (the default) and the paper's.
 METHODS = ("local", "paper")
+#: The local method's map parameters when not given (the paper's stay those of
+#: :class:`rigidmap.RigidMap`: 2,000 nodes, 30 epochs). Its test and correction are the local
+#: boundary's, fitted on the patterns themselves: the map only names each frame's nearest node
+#: (the node coverage of the reports), which a smaller map does as well (docs/tuning.md, section
+#: "Training speed"). 250 nodes: a 300-frame take can visit all of them; 10 epochs: the
+#: neighbourhood is a fifth of their spacing by then.
+LOCAL_MAP_DEFAULTS: dict[str, Any] = {"n_nodes": 250, "max_epochs": 10}
 #: Older names still read (pipeline files, model manifests): "default" was the local method.
 _METHOD_ALIASES = {"default": "local"}
 
@@ -121,7 +129,9 @@ def build_map(method: str, **params: Any) -> RigidMap:
     """The unfitted estimator of one joint for ``method`` (a name of :data:`METHODS`).
 
     ``"local"``: :func:`rigidmap.default_estimator` (the Rigid Map composed with a local
-    boundary; ``params`` may hold parameters of both). ``"paper"``: :class:`rigidmap.RigidMap`.
+    boundary; ``params`` may hold parameters of both), with the map parameters of
+    :data:`LOCAL_MAP_DEFAULTS` that ``params`` does not set. ``"paper"``:
+    :class:`rigidmap.RigidMap` (its own defaults).
 
     Raises
     ------
@@ -129,7 +139,7 @@ def build_map(method: str, **params: Any) -> RigidMap:
         For a parameter the estimator does not take or a bad value.
     """
     if canonical_method(method) == "local":
-        return rigidmap.default_estimator(**params)
+        return rigidmap.default_estimator(**{**LOCAL_MAP_DEFAULTS, **params})
     return rigidmap.RigidMap(**params)
 
 

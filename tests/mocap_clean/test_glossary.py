@@ -27,7 +27,7 @@ from mocap_clean.reports import (
     summarize,
     write_table_parquet,
 )
-from mocap_clean.training import CONSTANT_MAX_NODES
+from mocap_clean.training import CONSTANT_MAX_NODES, LOCAL_MAP_DEFAULTS
 from rigidmap import RigidMap
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -123,9 +123,12 @@ def test_help_holds_the_glossary_definitions(command: str, words: list[str]) -> 
 def test_train_help_states_the_map_defaults() -> None:
     text = _flat(runner.invoke(cli.app, ["train", "--help"], env={"COLUMNS": "100"}).stdout)
     params = inspect.signature(RigidMap).parameters
-    assert f"default {params['n_nodes'].default}," in text
+    local = LOCAL_MAP_DEFAULTS
+    assert f"default {local['n_nodes']} with the local method, " in text
+    assert f"{params['n_nodes'].default} with the paper's, " in text
     assert f"at most {CONSTANT_MAX_NODES} for a joint that barely moves" in text
-    assert f"default {params['max_epochs'].default})" in text
+    assert f"default {local['max_epochs']} with the local method, " in text
+    assert f"{params['max_epochs'].default} with the paper's)" in text
 
 
 # -------------------------------------------------------------------------- poor coverage

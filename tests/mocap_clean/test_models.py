@@ -447,3 +447,42 @@ def test_model_folder_mode_follows_the_umask(trained, tmp_path):
         assert (tmp_path / "n").stat().st_mode & 0o777 == 0o700
     finally:
         os.umask(old)
+
+
+# ------------------------------------------------------------- the local method's map
+def test_local_and_paper_map_defaults_and_the_manifest_records_them():
+    from mocap_clean.training import LOCAL_MAP_DEFAULTS
+    from rigidmap import RigidMap
+
+    local, paper = build_map("local"), build_map("paper")
+    assert (local.n_nodes, local.max_epochs) == (250, 10) == tuple(LOCAL_MAP_DEFAULTS.values())
+    assert local.boundary is not None
+    # The paper's method keeps the published map: RigidMap's own defaults.
+    defaults = RigidMap()
+    assert (paper.n_nodes, paper.max_epochs) == (defaults.n_nodes, defaults.max_epochs)
+    assert (paper.n_nodes, paper.max_epochs) == (2000, 30)
+    assert build_map("local", n_nodes=40).n_nodes == 40  # a given parameter wins
+    assert build_map("local", n_nodes=40).max_epochs == 10
+    m = synth(300)
+    models = ModelSet.train([m], joints=["LArm"], n_jobs=1, max_epochs=2)
+    entry = models.manifest["joints"]["LArm"]["parameters"]
+    assert (entry["n_nodes"], entry["max_epochs"]) == (250, 2)
+    assert models.manifest["training"]["map_params"] == {"max_epochs": 2}
+
+
+def test_local_method_cleans_the_same_whatever_the_map():
+    """The local method tests and corrects with the boundary alone: maps of any size give the
+    same cleaned rotations and flags, bit for bit (only the node coverage may differ)."""
+    train = [read_motion(p) for p in sorted((FIXTURES / "train").glob("*.bvh"))]
+    small = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=40, max_epochs=2)
+    large = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=600, max_epochs=12)
+    name = small.joint_names[2]
+    assert small[name].map.weights_.shape != large[name].map.weights_.shape
+    for path in sorted((FIXTURES / "takes").glob("*.bvh")):
+        take = read_motion(path)
+        for options in ({}, {"novel": "correct"}, {"temporal": False}):
+            a, b = clean(take, small, **options), clean(take, large, **options)
+            np.testing.assert_array_equal(a.motion.quaternions, b.motion.quaternions)
+            assert a.frames.equals(b.frames), options
+            assert int((~a.frames["valid"] & ~a.frames["gap"]).sum()) > 0  # something to fix
+        assert a.coverage.keys() == b.coverage.keys()
