@@ -424,10 +424,28 @@ def corrupt(
 def paper_models(models: Any) -> Any:
     """The paper's method of a local-method model set: the same maps without their local boundary.
 
-    The Rigid Map is trained identically in both modes (``tests/test_maps.py``), so this is what
-    ``ModelSet.train(method="paper")`` gives, without training twice.
+    The Rigid Map is trained identically in both modes for the same parameters
+    (``tests/rigidmap/test_maps.py``), so this is what ``ModelSet.train(method="paper")`` with the
+    same map parameters gives, without training twice. That holds when the local model was
+    trained with the map parameters given (the lab's :data:`REAL_MAP`): the local method's own
+    map defaults (:data:`mocap_clean.training.LOCAL_MAP_DEFAULTS`) are not the paper's.
+
+    Raises
+    ------
+    ValueError
+        For a model set trained with the local method's map defaults (train the paper's models
+        with ``ModelSet.train(method="paper", ...)`` instead).
     """
     from mocap_clean import ModelSet
+    from mocap_clean.training import LOCAL_MAP_DEFAULTS
+
+    training = models.manifest.get("training", {})
+    defaulted = [k for k in LOCAL_MAP_DEFAULTS if k not in training.get("map_params", {})]
+    if training.get("method") == "local" and defaulted:
+        raise ValueError(
+            f"the maps were trained with the local method's defaults of {', '.join(defaulted)}, "
+            "not the paper's: train the paper's models with ModelSet.train(method='paper')"
+        )
 
     out = {
         name: dc.replace(jm, map=jm.map.without_boundary()) for name, jm in models.models.items()
