@@ -80,7 +80,8 @@ TERMS: dict[str, str] = {
     "invalid: the model covers this take's motion poorly.",
     "invalid_share": "invalid / tested, the share poor_coverage is judged on.",
     "training_frames": "Frames with data the joint was trained on, before striding.",
-    "patterns": "Training frames the map learned from, after striding to --max-patterns.",
+    "patterns": "Training frames the joint was trained on, after striding to --max-patterns (the "
+    "local method's map learns from at most 1,000 of them).",
     "epochs": "Training passes the map made.",
     "converged": "Yes when the map settled (an epoch changed no frame's nearest node) before "
     "--epochs ran out; no means more epochs might change it.",

@@ -203,6 +203,8 @@ def _jsonable(value: Any) -> Any:
 def _map_parameters(rm: RigidMap) -> dict[str, Any]:
     """The map's constructor parameters as recorded in the manifest (the boundary's as a dict)."""
     params = rm.get_params()
+    if params.get("map_patterns", 0) is None:  # weights trained on every pattern: as before
+        del params["map_patterns"]
     boundary = params.pop("boundary")
     params["boundary"] = None if boundary is None else boundary.get_params()
     return _jsonable(params)

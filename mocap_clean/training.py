@@ -86,8 +86,9 @@ METHODS = ("local", "paper")
 #: boundary's, fitted on the patterns themselves: the map only names each frame's nearest node
 #: (the node coverage of the reports), which a smaller map does as well (docs/tuning.md, section
 #: "Training speed"). 250 nodes: a 300-frame take can visit all of them; 10 epochs: the
-#: neighbourhood is a fifth of their spacing by then.
-LOCAL_MAP_DEFAULTS: dict[str, Any] = {"n_nodes": 250, "max_epochs": 10}
+#: neighbourhood is a fifth of their spacing by then; weights trained on 1,000 of the patterns
+#: (4 a node; the boundary is fitted on all of them).
+LOCAL_MAP_DEFAULTS: dict[str, Any] = {"n_nodes": 250, "max_epochs": 10, "map_patterns": 1000}
 #: Older names still read (pipeline files, model manifests): "default" was the local method.
 _METHOD_ALIASES = {"default": "local"}
 

@@ -151,6 +151,11 @@ class RigidMap(QuaternionMap):
         ``test_truncation_error_within_documented_bound`` checks it). 0 disables the truncation.
     seed : int
         Seeds the initial weights and the shuffles; the same seed gives the same map.
+    map_patterns : int, optional
+        Train the weights on at most this many of the patterns, evenly strided over them
+        (``floor(k·n/map_patterns)``: deterministic, spanning their whole order); the paper's
+        threshold, and the boundary when composed, still use every pattern. Default None: all.
+        The epochs cost in proportion to the patterns they visit.
     boundary : LocalBoundary, optional
         An unfitted :class:`rigidmap.boundary.LocalBoundary`. ``fit`` fits a copy of it on the
         same (hemisphere-aligned) patterns into ``boundary_``, which then decides validity and
@@ -212,6 +217,7 @@ class RigidMap(QuaternionMap):
         smooth: int = 0,
         truncation: float = 1e-8,
         seed: int = 0,
+        map_patterns: int | None = None,
         boundary: LocalBoundary | None = None,
     ) -> None:
         super().__init__(smooth=smooth, threshold_quantile=threshold_quantile)
@@ -219,6 +225,10 @@ class RigidMap(QuaternionMap):
             raise ValueError(f"Unknown layout {layout!r}; available: {', '.join(layouts.NAMES)}.")
         if int(n_nodes) != n_nodes or n_nodes < 1:
             raise ValueError(f"Expected `n_nodes` to be a positive integer, got {n_nodes!r}.")
+        if map_patterns is not None and (int(map_patterns) != map_patterns or map_patterns < 1):
+            raise ValueError(
+                f"Expected `map_patterns` to be a positive integer or None, got {map_patterns!r}."
+            )
         if boundary is not None and not isinstance(boundary, LocalBoundary):
             raise TypeError(
                 f"Expected `boundary` to be a LocalBoundary or None, got {type(boundary).__name__}."
@@ -238,6 +248,7 @@ class RigidMap(QuaternionMap):
             truncation=truncation,
             seed=seed,
         )
+        self.map_patterns = None if map_patterns is None else int(map_patterns)
         self.boundary = boundary
 
     def get_params(self) -> dict[str, Any]:
@@ -246,6 +257,7 @@ class RigidMap(QuaternionMap):
             "n_nodes": self.n_nodes,
             "hemisphere": self.hemisphere,
             **self._schedule_params(),
+            "map_patterns": self.map_patterns,
             "boundary": self.boundary,
         }
 
@@ -290,6 +302,10 @@ class RigidMap(QuaternionMap):
         rng = np.random.default_rng(self.seed)
         self.pole_ = quat.mean(x)
         x = np.ascontiguousarray(quat.align_hemisphere(x, self.pole_))
+        x_all = x
+        if self.map_patterns is not None and len(x) > self.map_patterns:
+            # The weights learn from a strided subset; the threshold and boundary from all.
+            x = x[(np.arange(self.map_patterns, dtype=np.int64) * len(x)) // self.map_patterns]
         positions = self._layout()
         n_nodes = positions.shape[0]
         if self.init == "positions":
@@ -339,11 +355,11 @@ class RigidMap(QuaternionMap):
         inv = np.argsort(perm)
         self.positions_ = positions
         self.weights_ = np.ascontiguousarray(quat.align_hemisphere(w_t.T[inv], self.pole_))
-        self._finish_fit(x)
+        self._finish_fit(x_all)
         self.boundary_ = None
         if self.boundary is not None:
             fresh = LocalBoundary(**self.boundary.get_params())
-            self.boundary_ = fresh.fit(x, groups=groups, times=times)
+            self.boundary_ = fresh.fit(x_all, groups=groups, times=times)
             self.threshold_ = float(self.boundary_.epsilon_)
         total = time.perf_counter() - t_start
         self.timing_ = {
@@ -491,8 +507,12 @@ class RigidMap(QuaternionMap):
         return "paper" if self.boundary is None else "local"
 
     def _saved_parameters(self) -> dict[str, Any]:
-        # The boundary's parameters are saved with its arrays.
-        return {k: v for k, v in self.get_params().items() if k != "boundary"}
+        # The boundary's parameters are saved with its arrays; map_patterns only when set, so
+        # that a map trained on all its patterns is saved as before it existed.
+        params = {k: v for k, v in self.get_params().items() if k != "boundary"}
+        if params["map_patterns"] is None:
+            del params["map_patterns"]
+        return params
 
     def _manifest(self) -> dict[str, Any]:
         out = super()._manifest()

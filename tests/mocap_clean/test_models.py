@@ -455,19 +455,22 @@ def test_local_and_paper_map_defaults_and_the_manifest_records_them():
     from rigidmap import RigidMap
 
     local, paper = build_map("local"), build_map("paper")
-    assert (local.n_nodes, local.max_epochs) == (250, 10) == tuple(LOCAL_MAP_DEFAULTS.values())
+    assert (local.n_nodes, local.max_epochs, local.map_patterns) == (250, 10, 1000)
+    assert LOCAL_MAP_DEFAULTS == {"n_nodes": 250, "max_epochs": 10, "map_patterns": 1000}
     assert local.boundary is not None
     # The paper's method keeps the published map: RigidMap's own defaults.
     defaults = RigidMap()
     assert (paper.n_nodes, paper.max_epochs) == (defaults.n_nodes, defaults.max_epochs)
-    assert (paper.n_nodes, paper.max_epochs) == (2000, 30)
+    assert (paper.n_nodes, paper.max_epochs, paper.map_patterns) == (2000, 30, None)
     assert build_map("local", n_nodes=40).n_nodes == 40  # a given parameter wins
     assert build_map("local", n_nodes=40).max_epochs == 10
     m = synth(300)
     models = ModelSet.train([m], joints=["LArm"], n_jobs=1, max_epochs=2)
     entry = models.manifest["joints"]["LArm"]["parameters"]
-    assert (entry["n_nodes"], entry["max_epochs"]) == (250, 2)
+    assert (entry["n_nodes"], entry["max_epochs"], entry["map_patterns"]) == (250, 2, 1000)
     assert models.manifest["training"]["map_params"] == {"max_epochs": 2}
+    paper = ModelSet.train([m], joints=["LArm"], n_jobs=1, method="paper", n_nodes=50)
+    assert "map_patterns" not in paper.manifest["joints"]["LArm"]["parameters"]  # as before
 
 
 def test_local_method_cleans_the_same_whatever_the_map():

@@ -649,3 +649,35 @@ def test_bucket_grid_is_built_on_the_first_paper_test(train: np.ndarray, tmp_pat
     assert 0.05 < valid.mean() < 0.95
     np.testing.assert_array_equal(valid, rm.without_boundary().is_valid(x))
     np.testing.assert_array_equal(valid, paper.distance(x) <= paper.threshold_)
+
+
+# ---------------------------------------------------------------- weights from fewer patterns
+
+
+def test_map_patterns_trains_the_weights_on_a_strided_subset(train: np.ndarray, tmp_path) -> None:
+    full = default_estimator(n_nodes=120, max_epochs=6, seed=0).fit(train)
+    part = default_estimator(n_nodes=120, max_epochs=6, seed=0, map_patterns=100).fit(train)
+    assert part.get_params()["map_patterns"] == 100
+    assert not np.array_equal(full.weights_, part.weights_)  # the weights saw 100 patterns
+    # The boundary is fitted on every pattern whatever the map: the same arrays, bit for bit.
+    a, b = full.boundary_.to_arrays(), part.boundary_.to_arrays()
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    # The paper's threshold is the largest distance over every pattern, not the 100.
+    paper = part.without_boundary()
+    assert paper.is_valid(train).all()
+    assert paper.threshold_ == pytest.approx(float(np.max(quat.angle(paper.respond(train), train))))
+    # Saved with the map; a map of every pattern is saved without the key, as before it existed.
+    part.save(tmp_path / "part.npz")
+    assert RigidMap.load(tmp_path / "part.npz").map_patterns == 100
+    full.save(tmp_path / "full.npz")
+    with np.load(tmp_path / "full.npz", allow_pickle=False) as data:
+        assert "map_patterns" not in json.loads(str(data["manifest"]))["parameters"]
+    assert RigidMap.load(tmp_path / "full.npz").map_patterns is None
+    # More patterns than there are: all of them, the same map.
+    same = default_estimator(n_nodes=120, max_epochs=6, seed=0, map_patterns=10_000).fit(train)
+    np.testing.assert_array_equal(same.weights_, full.weights_)
+    for bad in (0, 2.5, -1):
+        with pytest.raises(ValueError, match="map_patterns"):
+            RigidMap(map_patterns=bad)
