@@ -333,7 +333,9 @@ REAL_PAIRS = (
     ("pig_motion3", ("c3d/pig_motion3_ff.c3d",), None, None),
     ("pig_sample09", ("c3d/pig_plugin_sample09.c3d",), None, None),
 )  # fmt: skip
-REAL_MAP = {"n_nodes": 1000, "max_epochs": 10, "max_patterns": 4000}
+#: Every map parameter the local method defaults differently is given (``map_patterns``: the
+#: weights learn from every pattern), so that :func:`paper_models` holds the paper's maps.
+REAL_MAP = {"n_nodes": 1000, "max_epochs": 10, "map_patterns": None, "max_patterns": 4000}
 #: ``ModelSet.train`` options of a pair beside :data:`REAL_MAP`. Every Plug-in-Gait angle point
 #: is its own root (parent -1), so the roots are modelled there (as ``pipelines/plugin_gait.toml``
 #: does); the pelvis angles, the pelvis's orientation in the lab (3–6° of motion in these takes),

@@ -10,7 +10,7 @@ from conftest import FIXTURES
 from lab.evaluation import paper_models
 from mocap_clean import ModelSet, read_motion
 
-MAP = {"n_nodes": 120, "max_epochs": 4}
+MAP = {"n_nodes": 120, "max_epochs": 4, "map_patterns": None}
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,8 @@ def test_paper_models_are_the_paper_methods_training(train) -> None:
 
 
 def test_paper_models_refuse_the_local_methods_own_map(train) -> None:
-    # The local method's default map (250 nodes, 10 epochs) is not the paper's (2,000, 30).
+    # The local method's default map (250 nodes, 10 epochs, weights from 1,000 patterns) is not
+    # the paper's (2,000 nodes, 30 epochs, every pattern).
     local = ModelSet.train(train, method="local", n_jobs=1, seed=0, n_nodes=120)
     with pytest.raises(ValueError, match="max_epochs"):
         paper_models(local)
