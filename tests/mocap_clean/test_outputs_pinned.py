@@ -9,6 +9,14 @@ take-like queries.
 Re-recorded when far inputs began to be landed toward their nearest boundary-shell exemplars
 (:func:`rigidmap.boundary.landing.far_landing`): the cleaned takes are unchanged bit for bit; the
 maps' corrections of the take-like queries moved (3,240 of 7,699 rows, median 1.4°).
+
+Re-recorded (``fixtures`` only) when the local method's map began to learn its weights from at
+most 1,000 of a joint's patterns (``map_patterns``; the fixtures give 1,200): the cleaned
+rotations, the report's columns and the local maps' test, distance and correction are unchanged
+bit for bit; the paper's test of the local maps (``without_boundary().is_valid``, the last
+update) moved on 162 of 12,000 rows, as the weights it tests against are those of another
+training. With ``map_patterns=None`` the old digest is reproduced. ``cmu`` (688 patterns a joint)
+is unchanged.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from tests.conftest import shared_file
 ROOT = Path(__file__).resolve().parents[2]
 
 PINNED = {
-    "fixtures": "56f9764a3a8368da124b162f3ba9fa9fbf399f15850392aec92b7fb6d04fd5a6",
+    "fixtures": "0150d32b633036e0e7381b6e7f2cd697195332b10e685714961a665043046325",
     "cmu": "fe309b76ecf4fd7a42b06aab2a1085359fbea2f82e1f11ffdec1eb1737e027d8",
 }
 
