@@ -20,7 +20,7 @@ import numpy as np
 
 __all__ = ["leave_out_neighbours"]
 
-_JIT = {"cache": True, "error_model": "numpy"}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
 
 @nb.njit(**_JIT)

@@ -28,7 +28,7 @@ from rigidmap.boundary.hull import tangent_rows
 
 __all__ = ["interior_radii_rows", "interior_radius"]
 
-_JIT = {"cache": True, "error_model": "numpy"}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
 #: Relative tolerance (of the neighbourhood's size) of a point above a face plane to see it.
 _SEE = 1e-12

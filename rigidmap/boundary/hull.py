@@ -18,7 +18,7 @@ __all__ = ["hull_distances", "min_norm_point", "tangent_rows", "wolfe", "wolfe_i
 
 Array = NDArray[np.float64]
 
-_JIT = {"cache": True, "error_model": "numpy"}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
 
 @nb.njit(**_JIT)

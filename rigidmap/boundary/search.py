@@ -37,7 +37,7 @@ Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 Margins = Callable[[NDArray[np.intp], Array], tuple[Array, BoolArray | None]]
 
-_JIT = {"cache": True, "error_model": "numpy"}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
 
 def illinois(

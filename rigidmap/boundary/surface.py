@@ -39,7 +39,7 @@ __all__ = ["fit_quadric", "plane_target", "quadric_at", "signed_distances", "sur
 
 Array = NDArray[np.float64]
 
-_JIT = {"cache": True, "error_model": "numpy"}
+_JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 
 
 @nb.njit(**_JIT)

@@ -27,7 +27,7 @@ __all__ = [
 
 # No fast-math here: the distance of a query must be computed with the same rounding by every
 # function (nearest, any-within), so that the test and the reported distance always agree.
-_EXACT = {"error_model": "numpy", "cache": True}
+_EXACT = {"error_model": "numpy", "cache": True, "nogil": True}
 
 
 # ------------------------------------------------------------------ fixed-radius search grid

@@ -44,7 +44,7 @@ __all__ = [
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-_EXACT = {"error_model": "numpy", "cache": True}
+_EXACT = {"error_model": "numpy", "cache": True, "nogil": True}
 
 _SQRT2 = math.sqrt(2.0)
 

@@ -54,7 +54,7 @@ import numpy as np
 _FASTMATH = {"contract", "arcp", "nsz"}
 # error_model="numpy": float division by zero gives inf instead of raising, which keeps the branch out
 # of the inner loops (the Python model's check stops LLVM from vectorising them).
-_JIT = {"fastmath": _FASTMATH, "error_model": "numpy", "cache": True}
+_JIT = {"fastmath": _FASTMATH, "error_model": "numpy", "cache": True, "nogil": True}
 
 
 @nb.njit(inline="always", **_JIT)
@@ -499,7 +499,7 @@ def rigid_epoch_lists(
     return cnt
 
 
-@nb.njit(error_model="numpy", cache=True)
+@nb.njit(error_model="numpy", cache=True, nogil=True)
 def usage_by_blocks(
     weights_t: np.ndarray,
     bounds: np.ndarray,
