@@ -33,6 +33,11 @@ Run from the project root::
 
     python benchmarks/bench_user.py                       # 3 runs, everything
     python benchmarks/bench_user.py --runs 5 --skip pipeline,batch --json out/bench_user.json
+    python benchmarks/bench_user.py --runs 3 --skip hot,queries,pipeline,batch,clean,inspect \
+        --train-joints 0,21 --against /tmp/before     # cold train only: all joints, the first 21
+
+``--train-joints`` times the cold ``train`` of the first N modelled joints of the training take
+(``--joints``; 0: all of them, the plain command) for each N given.
 """
 
 from __future__ import annotations
@@ -51,7 +56,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT.parent / "shared" / "data" / "bvh" / "cmu_01_01.bvh"
-PARTS = ("cold", "batch", "hot", "train", "queries", "pipeline")
+#: ``clean``, ``inspect`` and ``train`` are the cold commands (``train`` also the hot training).
+PARTS = ("cold", "batch", "hot", "train", "queries", "pipeline", "clean", "inspect")
 
 
 def _ping_pong(source: Path, n_frames: int, target: Path) -> int:
@@ -133,6 +139,15 @@ def median_of(samples: list[tuple[float, float, float]]) -> dict[str, Any]:
     }
 
 
+def _first_joints(train: Path, n: int) -> list[str]:
+    """The first ``n`` joints ``train`` models by default (no roots; all of them for 0)."""
+    from mocap_clean import read_motion
+
+    m = read_motion(train)
+    names = [j for j, p in zip(m.joint_names, m.parents, strict=True) if p >= 0]
+    return names if n <= 0 else names[:n]
+
+
 def cold_part(
     tmp: Path,
     take: Path,
@@ -140,6 +155,8 @@ def cold_part(
     model: Path,
     envs: list[dict[str, str]],
     runs: int,
+    skip: set[str] = frozenset(),
+    train_joints: tuple[int, ...] = (0,),
 ) -> list[dict[str, Any]]:
     """The cold commands in each environment of ``envs`` (one per tree), run ``r`` of every tree
     taken in turn; one result per environment."""
@@ -150,9 +167,11 @@ def cold_part(
         ],
         "inspect": lambda r, t: [*py, "inspect", str(take)],
     }  # fmt: skip
-    if train is not None:
-        commands["train"] = lambda r, t: [
-            *py, "train", str(train), "--out", str(tmp / f"model_{t}_{r}")
+    commands = {k: v for k, v in commands.items() if k not in skip}
+    for n in train_joints if train is not None else ():
+        joints = [] if n <= 0 else ["--joints", ",".join(_first_joints(train, n))]
+        commands["train" if n <= 0 else f"train_{n}"] = lambda r, t, n=n, joints=joints: [
+            *py, "train", str(train), "--out", str(tmp / f"model_{n}_{t}_{r}"), *joints
         ]  # fmt: skip
     out: list[dict[str, Any]] = [{} for _ in envs]
     for key, make in commands.items():
@@ -344,13 +363,11 @@ def pipeline_part(tree: Path, env: dict[str, str], runs: int, tmp: Path):
 
 def cold_lines(cold: dict[str, Any]) -> list[str]:
     lines = []
-    for key in ("clean", "inspect", "train"):
-        if key in cold:
-            c = cold[key]
-            lines.append(
-                f"  cold {key:<8} {c['wall_s']:6.2f} s wall (first {c['first_s']:5.2f} s), "
-                f"{c['cpu_s']:6.2f} s CPU, peak {c['peak_mb']:5.0f} MB"
-            )
+    for key, c in cold.items():
+        lines.append(
+            f"  cold {key:<8} {c['wall_s']:6.2f} s wall (first {c['first_s']:5.2f} s), "
+            f"{c['cpu_s']:6.2f} s CPU, peak {c['peak_mb']:5.0f} MB"
+        )
     return lines
 
 
@@ -412,6 +429,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip", default="", help=f"comma-separated parts to skip: {PARTS}")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument(
+        "--train-joints",
+        default="0",
+        help="cold train of the first N modelled joints, for each N (comma-separated; 0: all)",
+    )
+    parser.add_argument(
         "--model",
         type=Path,
         default=None,
@@ -430,7 +452,9 @@ def main(argv: list[str] | None = None) -> int:
         tmp = Path(tmp_name)
         take, train = make_inputs(tmp, args.frames, args.train_frames)
         model = tmp / "model" if args.model is None else args.model.resolve()
-        if args.model is None:
+        cold_clean = "cold" not in skip and "clean" not in skip
+        needs_model = cold_clean or not {"batch", "hot", "queries"} <= skip
+        if args.model is None and needs_model:
             py = [sys.executable, "-m", "mocap_clean"]
             cmd = [*py, "train", str(train), "--out", str(model)]
             subprocess.run(cmd, env=env, cwd=tree, check=True, stdout=subprocess.DEVNULL)
@@ -439,7 +463,8 @@ def main(argv: list[str] | None = None) -> int:
             envs = [env]
             if args.against is not None:
                 envs.append({**os.environ, "PYTHONPATH": str(args.against.resolve())})
-            colds = cold_part(tmp, take, with_train, model, envs, args.runs)
+            counts = tuple(int(n) for n in args.train_joints.split(","))
+            colds = cold_part(tmp, take, with_train, model, envs, args.runs, skip, counts)
             res["cold"] = colds[0]
             if args.against is not None:
                 res["against"] = {"tree": str(args.against.resolve()), "cold": colds[1]}
@@ -451,9 +476,11 @@ def main(argv: list[str] | None = None) -> int:
             res["queries"] = queries_part(take, model, args.runs)
         if "pipeline" not in skip:
             res["pipeline"] = pipeline_part(tree, env, args.runs, tmp)
-        res["model_bytes"] = sum(f.stat().st_size for f in model.iterdir())
+        if model.is_dir():
+            res["model_bytes"] = sum(f.stat().st_size for f in model.iterdir())
     print("\n".join(report(res)))
-    print(f"  model folder {res['model_bytes'] / 1e6:.2f} MB")
+    if "model_bytes" in res:
+        print(f"  model folder {res['model_bytes'] / 1e6:.2f} MB")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(res, indent=2) + "\n")
