@@ -12,6 +12,8 @@ the two takes. Run from the project root::
 
     python benchmarks/local_map_check.py
     python benchmarks/local_map_check.py --map-b '{"n_nodes": 500, "max_epochs": 5}'
+    python benchmarks/local_map_check.py --coverage-only \
+        --map-a '{"max_epochs": 30}' --map-b '{"max_epochs": 10}'   # coverage alone
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=5550)
     parser.add_argument("--map-a", default=json.dumps(PAPER_MAP))
     parser.add_argument("--map-b", default="{}")
+    parser.add_argument("--coverage-only", action="store_true", help="no cleans, coverage only")
     args = parser.parse_args(argv)
     train = _motion(args.frames)
     sets = []
@@ -61,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         takes.append((f"{name} evaluation.corrupt", m.replace_rotations(f, j, q), aliases))
     same = 0
     cases = 0
-    for label, m, aliases in takes:
+    for label, m, aliases in [] if args.coverage_only else takes:
         for options in ({}, {"novel": "correct"}, {"temporal": False}):
             ra, rb = clean(m, a, aliases=aliases, **options), clean(m, b, aliases=aliases, **options)
             quats = np.array_equal(ra.motion.quaternions, rb.motion.quaternions, equal_nan=True)
@@ -75,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             cases += 1
             same += quats and not moved
-    print(f"{same} of {cases} cleans bitwise the same")
+    if cases:
+        print(f"{same} of {cases} cleans bitwise the same")
     for name, aliases in (("cmu_01_01", None), ("cmu_12_01_walk", ALIASES)):
         m = read_motion(SHARED / f"{name}.bvh")
         ca, cb = node_coverage(m, a, aliases=aliases), node_coverage(m, b, aliases=aliases)
