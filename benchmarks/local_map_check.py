@@ -66,7 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     cases = 0
     for label, m, aliases in [] if args.coverage_only else takes:
         for options in ({}, {"novel": "correct"}, {"temporal": False}):
-            ra, rb = clean(m, a, aliases=aliases, **options), clean(m, b, aliases=aliases, **options)
+            ra, rb = (
+                clean(m, a, aliases=aliases, **options),
+                clean(m, b, aliases=aliases, **options),
+            )
             quats = np.array_equal(ra.motion.quaternions, rb.motion.quaternions, equal_nan=True)
             moved = [c for c in ra.frames.columns if not ra.frames[c].equals(rb.frames[c])]
             fr = ra.frames

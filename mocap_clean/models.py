@@ -401,8 +401,8 @@ class ModelSet:
             Passed to the estimator (:func:`build_map`): :class:`rigidmap.RigidMap` parameters
             (``layout``, ``n_nodes``, ``max_epochs``, ...) and, for ``"local"``, those of
             :class:`rigidmap.boundary.LocalBoundary` (``k``, ``quantile``, ...). The local
-            method's map defaults to 250 nodes and 10 epochs
-            (:data:`mocap_clean.training.LOCAL_MAP_DEFAULTS`; its test and correction do not use
+            method's map defaults to 250 nodes and 10 epochs, its weights trained on at most 1,000
+            of the patterns (:data:`mocap_clean.training.LOCAL_MAP_DEFAULTS`; its test and correction do not use
             the map, which only gives the node coverage), the paper's to
             :class:`rigidmap.RigidMap`'s 2,000 nodes and 30 epochs. Each joint's manifest entry
             records the parameters its map was trained with (``parameters``).

@@ -10,8 +10,9 @@ Per joint (:meth:`mocap_clean.models.ModelSet.train` does this for every modelle
    and it keeps the whole time range of every file;
 4. train the estimator of the method (:func:`build_map`: ``rigidmap.default_estimator(seed=...,
    **map_params)`` for ``"local"``, its map smaller by default (:data:`LOCAL_MAP_DEFAULTS`),
-   ``rigidmap.RigidMap(seed=..., **map_params)`` for ``"paper"``); the per-joint seed (:func:`joint_seed`) is derived from ``seed`` and the joint's name, so results
-   do not depend on ``n_jobs`` or on which joints are trained.
+   ``rigidmap.RigidMap(seed=..., **map_params)`` for ``"paper"``); the per-joint seed
+   (:func:`joint_seed`) is derived from ``seed`` and the joint's name, so results do not depend
+   on ``n_jobs`` or on which joints are trained.
 
 Nearly constant joints (the spread — the largest angle of a training frame from the reference — is
 below :data:`CONSTANT_SPREAD_DEG`; fingers and End-Site parents in CMU files) get a small map
@@ -85,7 +86,7 @@ METHODS = ("local", "paper")
 #: :class:`rigidmap.RigidMap`: 2,000 nodes, 30 epochs). Its test and correction are the local
 #: boundary's, fitted on the patterns themselves: the map only names each frame's nearest node
 #: (the node coverage of the reports), which a smaller map does as well (docs/tuning.md, section
-#: "Training speed"). 250 nodes: a 300-frame take can visit all of them; 10 epochs: the
+#: "The local method's map"). 250 nodes: a 300-frame take can visit all of them; 10 epochs: the
 #: neighbourhood is a fifth of their spacing by then; weights trained on 1,000 of the patterns
 #: (4 a node; the boundary is fitted on all of them).
 LOCAL_MAP_DEFAULTS: dict[str, Any] = {"n_nodes": 250, "max_epochs": 10, "map_patterns": 1000}
