@@ -477,8 +477,8 @@ def test_local_method_cleans_the_same_whatever_the_map():
     """The local method tests and corrects with the boundary alone: maps of any size give the
     same cleaned rotations and flags, bit for bit (only the node coverage may differ)."""
     train = [read_motion(p) for p in sorted((FIXTURES / "train").glob("*.bvh"))]
-    small = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=40, max_epochs=2)
-    large = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=600, max_epochs=12)
+    small = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=40, max_epochs=2, map_patterns=100)
+    large = ModelSet.train(train, n_jobs=1, seed=0, n_nodes=600, max_epochs=12, map_patterns=None)
     name = small.joint_names[2]
     assert small[name].map.weights_.shape != large[name].map.weights_.shape
     for path in sorted((FIXTURES / "takes").glob("*.bvh")):
