@@ -203,6 +203,8 @@ def _jsonable(value: Any) -> Any:
 def _map_parameters(rm: RigidMap) -> dict[str, Any]:
     """The map's constructor parameters as recorded in the manifest (the boundary's as a dict)."""
     params = rm.get_params()
+    if params.get("map_patterns", 0) is None:  # weights trained on every pattern: as before
+        del params["map_patterns"]
     boundary = params.pop("boundary")
     params["boundary"] = None if boundary is None else boundary.get_params()
     return _jsonable(params)
@@ -398,7 +400,12 @@ class ModelSet:
         **map_params
             Passed to the estimator (:func:`build_map`): :class:`rigidmap.RigidMap` parameters
             (``layout``, ``n_nodes``, ``max_epochs``, ...) and, for ``"local"``, those of
-            :class:`rigidmap.boundary.LocalBoundary` (``k``, ``quantile``, ...).
+            :class:`rigidmap.boundary.LocalBoundary` (``k``, ``quantile``, ...). The local
+            method's map defaults to 250 nodes and 10 epochs, its weights trained on at most 1,000
+            of the patterns (:data:`mocap_clean.training.LOCAL_MAP_DEFAULTS`; its test and correction do not use
+            the map, which only gives the node coverage), the paper's to
+            :class:`rigidmap.RigidMap`'s 2,000 nodes and 30 epochs. Each joint's manifest entry
+            records the parameters its map was trained with (``parameters``).
 
         Returns
         -------
