@@ -49,7 +49,10 @@ class TemporalRule:
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
-    one-sided ones, shortest first within each.
+    one-sided ones, shortest first within each; among the runs that jump back, those sharing
+    their jumps with the fewest other such runs first (a clean stretch between two glitches under
+    one offset jumps back too, and shares a jump with each), then a held pose and the runs whose
+    offsets agree best (as a share of the smaller jump).
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
     strong_factor × its typical step)``) with no strong jump inside, however many segments and
@@ -132,8 +135,9 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first, then two-sided, then one-sided, shortest first, no overlaps, each jump bounding "
-        "one excursion at most",
+        "first (fewest sharing a jump with another such run, then held poses and the best "
+        "agreeing offsets), then two-sided, then one-sided, "
+        "shortest first, no overlaps, each jump bounding one excursion at most",
     ),
     "strong_min_deg": (
         "jumps_back",
@@ -240,7 +244,9 @@ def excursions(
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
     cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k = _jumping_back(track, strong & jump, minority, rule)
+    first_i, first_k, first_inside, first_share = _jumping_back(
+        track, strong & jump, minority, rule
+    )
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -267,7 +273,11 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
-    return _take(ci, ck, cb, cu, rank, rows, starts, ends, left_jump, right_jump)
+    # Among the runs that jump back: strong jumps inside (none: consecutive ones) and agreement.
+    later = np.zeros(ci.size - first_i.size)
+    inside = np.concatenate([first_inside, later.astype(np.int64)])
+    share = np.concatenate([first_share, later])
+    return _take(ci, ck, cb, cu, rank, inside, share, rows, starts, ends, left_jump, right_jump)
 
 
 class Excursions(NamedTuple):
@@ -366,21 +376,20 @@ def _stand_out(
 
 def _jumping_back(
     track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
-) -> tuple[np.ndarray, np.ndarray]:
-    """Runs between two consecutive strong jumps that jump back (offsets agree) or hold a pose:
-    first and last segment of each."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Runs between strong jumps that jump back (offsets agree) or hold a pose: first and last
+    segment of each, how many strong jumps lie inside it, and how far its offsets are apart as a
+    share of its smaller jump (0 for a held pose), by which :func:`_take` orders them."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
-    if s.size < 2:
-        return none, none
     # Offsets to the neighbour across each jump, seen from the run's side: leaving at s (the run
     # starts at s + 1) and returning at s (the run ends at s).
     o_out = Q.multiply(Q.inverse(xc[s + 1]), xc[s])
     o_ret = Q.multiply(Q.inverse(xc[s]), xc[s + 1])
     # Consecutive strong jumps only: a run with a strong jump inside it is not one offset (and
     # pairing every jump with every other finds offsets that agree by chance on long takes).
-    a, b = np.arange(s.size - 1), np.arange(1, s.size)
+    a, b = np.arange(max(s.size - 1, 0)), np.arange(1, max(s.size, 1))
     apart = np.degrees(
         2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
     )
@@ -389,19 +398,21 @@ def _jumping_back(
     # The frames on either side join without the run (as for any two-sided excursion): a
     # constant offset keeps the run's own path, so a real glitch always passes this.
     bridge = np.degrees(Q.angle(xc[sa], xc[sb + 1]))
+    smaller = np.minimum(step[sa], step[sb])
     agree = (
         (span <= max_frames)
         & (apart <= tau[sa] + tau[sb])
-        & (apart <= rule.back_share * np.minimum(step[sa], step[sb]))
+        & (apart <= rule.back_share * smaller)
         & (bridge <= path[sb] - path[sa + 1] + tau[sa] + tau[sb])
         & _stand_out(step[sa], step[sb], path[sb] - path[sa + 1], span, rule)
     )
-    sa, sb = sa[agree], sb[agree]
-    i = np.searchsorted(starts, sa + 1)
-    k = np.searchsorted(ends, sb)
+    i = np.searchsorted(starts, sa[agree] + 1)
+    k = np.searchsorted(ends, sb[agree])
+    inside = (b - a - 1)[agree]
+    share = (apart / smaller)[agree]  # a strong jump is never zero
     # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
     # on a joint whose typical step is not zero (constant joints hold every pose).
-    frozen = np.zeros(0, dtype=np.int64)
+    frozen = none
     if np.median(step) > _STILL_DEG:
         inner = path[ends] - path[starts]
         seg_strong_l = left_jump & np.concatenate([[False], strong_jump])[starts]
@@ -414,7 +425,12 @@ def _jumping_back(
             & (length <= max_frames)
             & (inner <= _STILL_DEG)
         )
-    return np.concatenate([i, frozen]), np.concatenate([k, frozen])
+    return (
+        np.concatenate([i, frozen]),
+        np.concatenate([k, frozen]),
+        np.concatenate([inside, np.zeros(frozen.size, dtype=np.int64)]),
+        np.concatenate([share, np.zeros(frozen.size)]),
+    )
 
 
 #: A step below this (degrees) is no motion: the rounding of a repeated pose.
@@ -427,6 +443,8 @@ def _take(
     cb: np.ndarray,
     cu: np.ndarray,
     rank: np.ndarray,
+    inside: np.ndarray,
+    share: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
@@ -434,13 +452,23 @@ def _take(
     right_jump: np.ndarray,
 ) -> Excursions:
     """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided
-    undone, 2 other two-sided, 3 one-sided): the :func:`excursions` result."""
+    undone, 2 other two-sided, 3 one-sided; ``inside`` and ``share`` order the runs that jump
+    back, 0 for the others): the :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
-    # frame between two flips, or a stretch between two glitches, is not one itself).
-    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], rank))
+    # frame between two flips, or a stretch between two glitches, is not one itself). Runs that
+    # jump back: those that share their jumps with the fewest other such runs first (the clean
+    # stretch between two glitches under one offset jumps back too and shares a jump with each:
+    # taking the two glitches explains all four jumps); then the best explained, a held pose or
+    # the offsets closest to one (a clean stretch beside a held pose may jump back by chance).
+    first = np.flatnonzero(rank == 0)
+    fi, fk = ci[first], ck[first]
+    touch = (fi[:, None] <= fk[None, :] + 1) & (fi[None, :] <= fk[:, None] + 1)  # a few per track
+    shared = np.zeros(ci.size, dtype=np.int64)
+    shared[first] = touch.sum(axis=1) - 1
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], share, shared, inside, rank))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs, undones = [], [], [], []
     for i, k, b, u in zip(

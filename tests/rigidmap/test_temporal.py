@@ -213,6 +213,30 @@ def test_a_held_pose_between_two_strong_jumps_jumps_back():
     assert (300, 419, True, True, True) in _found(y)
 
 
+def test_a_held_pose_wins_over_a_clean_frame_beside_it_that_jumps_back_by_chance():
+    # A real 40° step into frame 100, then a pose held from 101 that returns within 6° of the
+    # pose before that step: the one clean frame between the two strong jumps jumps back too
+    # (offsets 6° apart), and is shorter. The held pose is the better explanation of the shared
+    # jump; the clean frame is left alone.
+    speeds = np.full(200, 1.0)
+    speeds[100] = 40.0
+    x = _by_speed(speeds)
+    back = Q.multiply(Q.inverse(x[100]), x[99])
+    y = x.copy()
+    y[101:121] = Q.multiply(
+        x[100], Q.multiply(back, Q.exp_map(np.deg2rad(6.0) * np.array([1.0, 0.0, 0.0])))
+    )
+    assert _found(y) == [(101, 120, True, True, True)]
+
+
+def test_two_glitches_under_one_offset_win_over_the_shorter_stretch_between():
+    # Two five-frame flips under the same 150° offset with three clean frames between: the clean
+    # stretch jumps back as well as the flips do (its offsets are the flip's), and it is the
+    # shortest; but it shares a jump with each flip, and the two flips explain all four jumps.
+    x = _offset(_offset(_spin(120, 1.0), slice(50, 55), 150.0), slice(58, 63), 150.0)
+    assert _found(x) == [(50, 54, True, True, True), (58, 62, True, True, True)]
+
+
 def test_a_constant_joint_holds_its_pose_without_a_glitch():
     x = np.repeat(Q.identity(1), 300, axis=0)
     x[100:110] = Q.exp_map(np.deg2rad(60.0) * np.array([[1.0, 0.0, 0.0]]))
