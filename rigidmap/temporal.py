@@ -49,14 +49,16 @@ class TemporalRule:
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
-    one-sided ones, shortest first within each; among the runs that jump back, those sharing
-    their jumps with the fewest other such runs first (a clean stretch between two glitches under
-    one offset jumps back too, and shares a jump with each), then a held pose and the runs whose
-    offsets agree best (as a share of the smaller jump).
+    one-sided ones, shortest first within each; among the runs that jump back, those with the
+    fewest strong jumps inside first, then those sharing their jumps with the fewest other such
+    runs (a clean stretch between two glitches under one offset jumps back too, and shares a jump
+    with each), then a held pose and the runs whose offsets agree best (as a share of the
+    smaller jump).
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
-    strong_factor × its typical step)``) with no strong jump inside, however many segments and
-    frames it spans, jumps back when
+    strong_factor × its typical step)``) with fewer than ``max_merge`` strong jumps inside (real
+    motion inside a long glitch may jump strongly too), however many segments and frames it
+    spans, jumps back when
     the local-frame offsets to the neighbours at its two ends (``x_first⁻¹·x_before``,
     ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most ``back_share`` ×
     the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
@@ -135,16 +137,17 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first (fewest sharing a jump with another such run, then held poses and the best "
-        "agreeing offsets), then two-sided, then one-sided, "
+        "first (fewest strong jumps inside, then fewest sharing a jump with another such run, "
+        "then held poses and the best agreeing offsets), then two-sided, then one-sided, "
         "shortest first, no overlaps, each jump bounding one excursion at most",
     ),
     "strong_min_deg": (
         "jumps_back",
-        "any run between two jumps > max(strong_min_deg, strong_factor * their typical step) "
-        "whose local-frame offsets to the neighbours at both ends agree within the two allowed "
-        "steps and within back_share * the smaller jump; or one segment between two such jumps "
-        "that does not move, on a joint that does (a held pose)",
+        "any run between two jumps > max(strong_min_deg, strong_factor * their typical step), "
+        "with fewer than max_merge such jumps inside, whose local-frame offsets to the "
+        "neighbours at both ends agree within the two allowed steps and within back_share * the "
+        "smaller jump; or one segment between two such jumps that does not move, on a joint "
+        "that does (a held pose)",
     ),
 }
 _WORDS_AFTER = {
@@ -273,7 +276,7 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
-    # Among the runs that jump back: strong jumps inside (none: consecutive ones) and agreement.
+    # Among the runs that jump back: fewest strong jumps inside, then the offsets that agree best.
     later = np.zeros(ci.size - first_i.size)
     inside = np.concatenate([first_inside, later.astype(np.int64)])
     share = np.concatenate([first_share, later])
@@ -387,9 +390,12 @@ def _jumping_back(
     # starts at s + 1) and returning at s (the run ends at s).
     o_out = Q.multiply(Q.inverse(xc[s + 1]), xc[s])
     o_ret = Q.multiply(Q.inverse(xc[s]), xc[s + 1])
-    # Consecutive strong jumps only: a run with a strong jump inside it is not one offset (and
-    # pairing every jump with every other finds offsets that agree by chance on long takes).
-    a, b = np.arange(max(s.size - 1, 0)), np.arange(1, max(s.size, 1))
+    # Each strong jump paired with the next max_merge ones: real motion inside a long glitch may
+    # itself jump strongly, as it may jump inside a two-sided run (pairing every jump with every
+    # other finds offsets that agree by chance on long takes).
+    pairs = [(np.arange(s.size - 1 - d), np.arange(1 + d, s.size)) for d in range(rule.max_merge)]
+    a = np.concatenate([none, *(p[0] for p in pairs)])
+    b = np.concatenate([none, *(p[1] for p in pairs)])
     apart = np.degrees(
         2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
     )
@@ -459,10 +465,11 @@ def _take(
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
     # frame between two flips, or a stretch between two glitches, is not one itself). Runs that
-    # jump back: those that share their jumps with the fewest other such runs first (the clean
-    # stretch between two glitches under one offset jumps back too and shares a jump with each:
-    # taking the two glitches explains all four jumps); then the best explained, a held pose or
-    # the offsets closest to one (a clean stretch beside a held pose may jump back by chance).
+    # jump back: fewest strong jumps inside first (the glitch, not a stretch around two); then
+    # those that share their jumps with the fewest other such runs (the clean stretch between
+    # two glitches under one offset jumps back too and shares a jump with each: taking the two
+    # glitches explains all four jumps); then the best explained, a held pose or the offsets
+    # closest to one (a clean stretch beside a held pose may jump back by chance).
     first = np.flatnonzero(rank == 0)
     fi, fk = ci[first], ck[first]
     touch = (fi[:, None] <= fk[None, :] + 1) & (fi[None, :] <= fk[:, None] + 1)  # a few per track

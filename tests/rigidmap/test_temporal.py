@@ -237,6 +237,15 @@ def test_two_glitches_under_one_offset_win_over_the_shorter_stretch_between():
     assert _found(x) == [(50, 54, True, True, True), (58, 62, True, True, True)]
 
 
+def test_a_long_offset_run_with_a_strong_real_step_inside_jumps_back():
+    # Forty frames under a 90° offset; the motion beneath steps by 8° twice and by 40° once (a
+    # strong jump inside the run, four segments): the offsets at the run's ends still agree.
+    speeds = np.full(200, 1.0)
+    speeds[[70, 80, 90]] = [8.0, 8.0, 40.0]
+    x = _offset(_by_speed(speeds), slice(60, 100), 90.0)
+    assert _found(x) == [(60, 99, True, True, True)]
+
+
 def test_a_constant_joint_holds_its_pose_without_a_glitch():
     x = np.repeat(Q.identity(1), 300, axis=0)
     x[100:110] = Q.exp_map(np.deg2rad(60.0) * np.array([[1.0, 0.0, 0.0]]))
