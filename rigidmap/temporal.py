@@ -62,9 +62,8 @@ class TemporalRule:
     the local-frame offsets to the neighbours at its two ends (``x_first⁻¹·x_before``,
     ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most ``back_share`` ×
     the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
-    leaves the learned region). A single segment between two jumps, one of them strong, that
-    does not move at all, on a joint that does, jumps back too: a pose held while the cameras
-    lost the limb (the hold is the evidence; the jump into it may be from fast motion).
+    leaves the learned region). A single segment between two strong jumps that does not move at
+    all, on a joint that does, jumps back too: a pose held while the cameras lost the limb.
 
     **Correction.** An excursion is corrected when it jumps back, whatever the region test says,
     or when at least ``excursion_failing_share`` of its frames fail the region test and either
@@ -147,8 +146,8 @@ _WORDS_BEFORE = {
         "any run between two jumps > max(strong_min_deg, strong_factor * their typical step), "
         "with fewer than max_merge such jumps inside, whose local-frame offsets to the "
         "neighbours at both ends agree within the two allowed steps and within back_share * the "
-        "smaller jump; or one segment between two jumps, one of them such a jump, that does not "
-        "move, on a joint that does (a held pose)",
+        "smaller jump; or one segment between two such jumps that does not move, on a joint "
+        "that does (a held pose)",
     ),
 }
 _WORDS_AFTER = {
@@ -417,10 +416,8 @@ def _jumping_back(
     k = np.searchsorted(ends, sb[agree])
     inside = (b - a - 1)[agree]
     share = (apart / smaller)[agree]  # a strong jump is never zero
-    # A held pose: one segment of two or more frames between two jumps, one of them strong, with
-    # no motion inside, on a joint whose typical step is not zero (constant joints hold every
-    # pose). The hold itself is the evidence (the motion never repeats a rotation exactly), so
-    # one strong jump is enough, as for a run whose jump back undoes its jump out.
+    # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
+    # on a joint whose typical step is not zero (constant joints hold every pose).
     frozen = none
     if np.median(step) > _STILL_DEG:
         inner = path[ends] - path[starts]
@@ -428,9 +425,8 @@ def _jumping_back(
         seg_strong_r = right_jump & np.concatenate([strong_jump, [False]])[ends]
         length = rows[ends] - rows[starts] + 1
         frozen = np.flatnonzero(
-            left_jump
-            & right_jump
-            & (seg_strong_l | seg_strong_r)
+            seg_strong_l
+            & seg_strong_r
             & (length >= 2)
             & (length <= max_frames)
             & (inner <= _STILL_DEG)

@@ -213,19 +213,6 @@ def test_a_held_pose_between_two_strong_jumps_jumps_back():
     assert (300, 419, True, True, True) in _found(y)
 
 
-def test_a_held_pose_entered_from_fast_motion_jumps_back():
-    # The limb moves at 6°/frame before the hold: the 28° jump into it is a jump (> 4 x its
-    # typical step, which the hold's zero steps halve) but not a strong one (10 x); the jump back
-    # to the slow motion after is strong. A pose held exactly is the evidence: it jumps back.
-    speeds = np.full(200, 1.0)
-    speeds[92:100] = 6.0
-    speeds[100:121] = 2.0  # the motion beneath the hold moves on (its ends do not join)
-    x = _by_speed(speeds)
-    y = x.copy()
-    y[100:121] = Q.multiply(x[99], Q.exp_map(np.deg2rad(28.0) * np.array([0.0, 1.0, 0.0])))
-    assert _found(y) == [(100, 120, True, True, True)]
-
-
 def test_a_held_pose_wins_over_a_clean_frame_beside_it_that_jumps_back_by_chance():
     # A real 40° step into frame 100, then a pose held from 101 that returns within 6° of the
     # pose before that step: the one clean frame between the two strong jumps jumps back too
