@@ -49,11 +49,10 @@ class TemporalRule:
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
-    one-sided ones, shortest first within each; among the runs that jump back, those with the
-    fewest strong jumps inside first, then those sharing their jumps with the fewest other such
-    runs (a clean stretch between two glitches under one offset jumps back too, and shares a jump
-    with each), then a held pose and the runs whose offsets agree best (as a share of the
-    smaller jump).
+    one-sided ones, shortest first within each; among the runs that jump back, the set that
+    bounds the most jumps (a clean stretch between two glitches under one offset jumps back too,
+    but taking it leaves two of the four jumps unexplained), then the one with the most held
+    poses (exact evidence), then the fewest frames.
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
     strong_factor × its typical step)``) with fewer than ``max_merge`` strong jumps inside (real
@@ -137,8 +136,8 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first (fewest strong jumps inside, then fewest sharing a jump with another such run, "
-        "then held poses and the best agreeing offsets), then two-sided, then one-sided, "
+        "first (the set bounding the most jumps, then the most held poses, then the fewest "
+        "frames), then two-sided, then one-sided, "
         "shortest first, no overlaps, each jump bounding one excursion at most",
     ),
     "strong_min_deg": (
@@ -247,9 +246,7 @@ def excursions(
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
     cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k, first_inside, first_share = _jumping_back(
-        track, strong & jump, minority, rule
-    )
+    first_i, first_k, first_held = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -276,11 +273,7 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
-    # Among the runs that jump back: fewest strong jumps inside, then the offsets that agree best.
-    later = np.zeros(ci.size - first_i.size)
-    inside = np.concatenate([first_inside, later.astype(np.int64)])
-    share = np.concatenate([first_share, later])
-    return _take(ci, ck, cb, cu, rank, inside, share, rows, starts, ends, left_jump, right_jump)
+    return _take(ci, ck, cb, cu, rank, first_held, rows, starts, ends, left_jump, right_jump)
 
 
 class Excursions(NamedTuple):
@@ -379,10 +372,9 @@ def _stand_out(
 
 def _jumping_back(
     track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Runs between strong jumps that jump back (offsets agree) or hold a pose: first and last
-    segment of each, how many strong jumps lie inside it, and how far its offsets are apart as a
-    share of its smaller jump (0 for a held pose), by which :func:`_take` orders them."""
+    segment of each, and whether it is a held pose."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
@@ -404,18 +396,15 @@ def _jumping_back(
     # The frames on either side join without the run (as for any two-sided excursion): a
     # constant offset keeps the run's own path, so a real glitch always passes this.
     bridge = np.degrees(Q.angle(xc[sa], xc[sb + 1]))
-    smaller = np.minimum(step[sa], step[sb])
     agree = (
         (span <= max_frames)
         & (apart <= tau[sa] + tau[sb])
-        & (apart <= rule.back_share * smaller)
+        & (apart <= rule.back_share * np.minimum(step[sa], step[sb]))
         & (bridge <= path[sb] - path[sa + 1] + tau[sa] + tau[sb])
         & _stand_out(step[sa], step[sb], path[sb] - path[sa + 1], span, rule)
     )
     i = np.searchsorted(starts, sa[agree] + 1)
     k = np.searchsorted(ends, sb[agree])
-    inside = (b - a - 1)[agree]
-    share = (apart / smaller)[agree]  # a strong jump is never zero
     # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
     # on a joint whose typical step is not zero (constant joints hold every pose).
     frozen = none
@@ -434,8 +423,7 @@ def _jumping_back(
     return (
         np.concatenate([i, frozen]),
         np.concatenate([k, frozen]),
-        np.concatenate([inside, np.zeros(frozen.size, dtype=np.int64)]),
-        np.concatenate([share, np.zeros(frozen.size)]),
+        np.concatenate([np.zeros(i.size, dtype=bool), np.ones(frozen.size, dtype=bool)]),
     )
 
 
@@ -449,8 +437,7 @@ def _take(
     cb: np.ndarray,
     cu: np.ndarray,
     rank: np.ndarray,
-    inside: np.ndarray,
-    share: np.ndarray,
+    held: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
@@ -458,24 +445,22 @@ def _take(
     right_jump: np.ndarray,
 ) -> Excursions:
     """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided
-    undone, 2 other two-sided, 3 one-sided; ``inside`` and ``share`` order the runs that jump
-    back, 0 for the others): the :func:`excursions` result."""
+    undone, 2 other two-sided, 3 one-sided; the runs that jump back come first, ``held`` for
+    each of them): the :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
-    # frame between two flips, or a stretch between two glitches, is not one itself). Runs that
-    # jump back: fewest strong jumps inside first (the glitch, not a stretch around two); then
-    # those that share their jumps with the fewest other such runs (the clean stretch between
-    # two glitches under one offset jumps back too and shares a jump with each: taking the two
-    # glitches explains all four jumps); then the best explained, a held pose or the offsets
-    # closest to one (a clean stretch beside a held pose may jump back by chance).
-    first = np.flatnonzero(rank == 0)
-    fi, fk = ci[first], ck[first]
-    touch = (fi[:, None] <= fk[None, :] + 1) & (fi[None, :] <= fk[:, None] + 1)  # a few per track
-    shared = np.zeros(ci.size, dtype=np.int64)
-    shared[first] = touch.sum(axis=1) - 1
-    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], share, shared, inside, rank))
+    # frame between two flips, or a stretch between two glitches, is not one itself).
+    frames = rows[ends[ck]] - rows[starts[ci]] + 1
+    order = np.lexsort((frames, rank))
+    # The runs that jump back are chosen together: a clean stretch between two glitches under one
+    # offset, or beside a held pose, may jump back too, and shortest first would take it.
+    m = held.size  # they are the first candidates
+    chosen = np.concatenate(
+        [_bounding_most(ci[:m], ck[:m], held, frames[:m]), np.ones(ci.size - m, dtype=bool)]
+    )
+    order = order[chosen[order]]
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs, undones = [], [], [], []
     for i, k, b, u in zip(
@@ -492,6 +477,39 @@ def _take(
         backs.append(bool(b))
         undones.append(bool(u))
     return Excursions(group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs, undones)))
+
+
+def _bounding_most(
+    ci: np.ndarray, ck: np.ndarray, held: np.ndarray, frames: np.ndarray
+) -> np.ndarray:
+    """Which of the runs that jump back (segments ``ci..ck``, ``frames`` long) to take: of the
+    sets without two that overlap or share a jump, the one bounding the most jumps (each run
+    bounds two), then the one with the most ``held`` poses (a pose held exactly is surer than
+    offsets that agree within the allowed steps), then the fewest frames (the motion is the
+    majority); weighted interval scheduling, a few runs per track."""
+    m = ci.size
+    chosen = np.zeros(m, dtype=bool)
+    if m == 0:
+        return chosen
+    # Segment k + 1 starts at the jump that ends a run at k: a later run must start after it.
+    by_end = np.argsort(ck, kind="stable")
+    ends = ck[by_end] + 1
+    prev = np.searchsorted(ends, ci[by_end], side="left")  # runs ending before this one starts
+    best: list[tuple[int, int, int]] = [(0, 0, 0)]  # (runs, held poses, -frames)
+    took = []
+    for t, r in enumerate(by_end.tolist()):
+        base = best[int(prev[t])]
+        with_r = (base[0] + 1, base[1] + int(held[r]), base[2] - int(frames[r]))
+        took.append(with_r > best[t])
+        best.append(max(with_r, best[t]))
+    t = m
+    while t > 0:
+        if took[t - 1]:
+            chosen[by_end[t - 1]] = True
+            t = int(prev[t - 1])
+        else:
+            t -= 1
+    return chosen
 
 
 def has_strong_step(continuous: np.ndarray, rule: TemporalRule = TemporalRule()) -> bool:
