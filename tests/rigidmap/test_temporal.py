@@ -246,13 +246,14 @@ def test_a_long_offset_run_with_a_strong_real_step_inside_jumps_back():
     assert _found(x) == [(60, 99, True, True, True)]
 
 
-def test_of_two_ways_to_explain_a_chain_of_jumps_the_fewer_frames_are_the_glitches():
-    # Two runs under one 30° offset and, from frame 200 on, the motion itself under that offset
-    # (a real step): the two runs jump back, and so do the clean stretches between them and up to
-    # the step. Either pair bounds four jumps; the pair with fewer frames is taken.
+def test_of_two_ways_to_explain_a_chain_of_jumps_the_better_agreeing_is_taken():
+    # Two runs under one 30° offset and, from frame 200 on, the motion itself under about that
+    # offset (a real step, 5° off it): the two runs jump back, and so do the clean stretches
+    # between them and up to the step. Either pair bounds four jumps; the runs' offsets agree to
+    # the two 1° steps at their ends, the last stretch's only to the 5° as well: the runs win.
     x = _offset(_offset(_spin(300, 1.0), slice(40, 60), 30.0), slice(80, 92), 30.0)
-    found = _found(_offset(x, slice(200, 300), 30.0))
-    assert found[:2] == [(40, 59, True, True, True), (80, 91, True, True, True)]
+    x = _offset(_offset(x, slice(200, 300), 30.0), slice(200, 300), 5.0, axis=(0.0, 1.0, 0.0))
+    assert _found(x)[:2] == [(40, 59, True, True, True), (80, 91, True, True, True)]
 
 
 def test_a_constant_joint_holds_its_pose_without_a_glitch():
