@@ -49,10 +49,8 @@ class TemporalRule:
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
-    one-sided ones, shortest first within each; among the runs that jump back, the set with the
-    most evidence, each run weighing ``1 − apart / (back_share × its smaller jump)`` (1 for a
-    held pose), then the fewest frames (a clean stretch between two glitches under one offset
-    jumps back too, but weighs one run against their two).
+    one-sided ones, shortest first within each, held poses (below) first among the runs that
+    jump back (a clean stretch beside a held pose may jump back by chance, and be shorter).
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
     strong_factor × its typical step)``) with fewer than ``max_merge`` strong jumps inside (real
@@ -136,8 +134,7 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first (the set of most weight, each 1 - apart / (back_share * smaller jump), a held "
-        "pose 1; then fewest frames), then two-sided, then one-sided, "
+        "first (held poses first among them), then two-sided, then one-sided, "
         "shortest first, no overlaps, each jump bounding one excursion at most",
     ),
     "strong_min_deg": (
@@ -246,7 +243,7 @@ def excursions(
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
     cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k, first_weight = _jumping_back(track, strong & jump, minority, rule)
+    first_i, first_k, first_held = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -273,7 +270,8 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
-    return _take(ci, ck, cb, cu, rank, first_weight, rows, starts, ends, left_jump, right_jump)
+    held = np.concatenate([first_held, np.zeros(ci.size - first_i.size, dtype=bool)])
+    return _take(ci, ck, cb, cu, rank, held, rows, starts, ends, left_jump, right_jump)
 
 
 class Excursions(NamedTuple):
@@ -374,8 +372,7 @@ def _jumping_back(
     track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Runs between strong jumps that jump back (offsets agree) or hold a pose: first and last
-    segment of each, and its weight, how well its offsets agree (``1 − apart / (back_share × the
-    smaller jump)``, 1 for a held pose: no motion at all)."""
+    segment of each, and whether it is a held pose."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
@@ -406,8 +403,6 @@ def _jumping_back(
     )
     i = np.searchsorted(starts, sa[agree] + 1)
     k = np.searchsorted(ends, sb[agree])
-    limit = rule.back_share * np.minimum(step[sa], step[sb])[agree]
-    weight = 1.0 - np.divide(apart[agree], limit, out=np.zeros(i.size), where=limit > 0)
     # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
     # on a joint whose typical step is not zero (constant joints hold every pose).
     frozen = none
@@ -426,7 +421,7 @@ def _jumping_back(
     return (
         np.concatenate([i, frozen]),
         np.concatenate([k, frozen]),
-        np.concatenate([weight, np.ones(frozen.size)]),
+        np.concatenate([np.zeros(i.size, dtype=bool), np.ones(frozen.size, dtype=bool)]),
     )
 
 
@@ -440,7 +435,7 @@ def _take(
     cb: np.ndarray,
     cu: np.ndarray,
     rank: np.ndarray,
-    weight: np.ndarray,
+    held: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
@@ -448,22 +443,16 @@ def _take(
     right_jump: np.ndarray,
 ) -> Excursions:
     """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided
-    undone, 2 other two-sided, 3 one-sided; the runs that jump back come first, ``weight`` for
-    each of them): the :func:`excursions` result."""
+    undone, 2 other two-sided, 3 one-sided; ``held``: a held pose): the
+    :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
     # frame between two flips, or a stretch between two glitches, is not one itself).
-    frames = rows[ends[ck]] - rows[starts[ci]] + 1
-    order = np.lexsort((frames, rank))
-    # The runs that jump back are chosen together: a clean stretch between two glitches under one
-    # offset, or beside a held pose, may jump back too, and shortest first would take it.
-    m = weight.size  # they are the first candidates
-    chosen = np.concatenate(
-        [_most_evidence(ci[:m], ck[:m], weight, frames[:m]), np.ones(ci.size - m, dtype=bool)]
-    )
-    order = order[chosen[order]]
+    # A held pose is surer than offsets that agree within the allowed steps: a clean stretch
+    # beside one may jump back by chance, and be shorter.
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], ~held, rank))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs, undones = [], [], [], []
     for i, k, b, u in zip(
@@ -480,39 +469,6 @@ def _take(
         backs.append(bool(b))
         undones.append(bool(u))
     return Excursions(group, *(np.array(v, dtype=bool) for v in (lefts, rights, backs, undones)))
-
-
-def _most_evidence(
-    ci: np.ndarray, ck: np.ndarray, weight: np.ndarray, frames: np.ndarray
-) -> np.ndarray:
-    """Which of the runs that jump back (segments ``ci..ck``, ``frames`` long) to take: of the
-    sets without two that overlap or share a jump, the one of most total ``weight`` (two runs
-    whose offsets agree outweigh one between them that agrees as well; a run that agrees well
-    outweighs two near the limit), then of the fewest frames (the motion is the majority);
-    weighted interval scheduling, a few runs per track."""
-    m = ci.size
-    chosen = np.zeros(m, dtype=bool)
-    if m == 0:
-        return chosen
-    # Segment k + 1 starts at the jump that ends a run at k: a later run must start after it.
-    by_end = np.argsort(ck, kind="stable")
-    ends = ck[by_end] + 1
-    prev = np.searchsorted(ends, ci[by_end], side="left")  # runs ending before this one starts
-    best: list[tuple[float, int]] = [(0.0, 0)]  # (weight, -frames)
-    took = []
-    for t, r in enumerate(by_end.tolist()):
-        base = best[int(prev[t])]
-        with_r = (base[0] + float(weight[r]), base[1] - int(frames[r]))
-        took.append(with_r > best[t])
-        best.append(max(with_r, best[t]))
-    t = m
-    while t > 0:
-        if took[t - 1]:
-            chosen[by_end[t - 1]] = True
-            t = int(prev[t - 1])
-        else:
-            t -= 1
-    return chosen
 
 
 def has_strong_step(continuous: np.ndarray, rule: TemporalRule = TemporalRule()) -> bool:

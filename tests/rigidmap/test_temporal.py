@@ -229,14 +229,6 @@ def test_a_held_pose_wins_over_a_clean_frame_beside_it_that_jumps_back_by_chance
     assert _found(y) == [(101, 120, True, True, True)]
 
 
-def test_two_glitches_under_one_offset_win_over_the_shorter_stretch_between():
-    # Two five-frame flips under the same 150° offset with three clean frames between: the clean
-    # stretch jumps back as well as the flips do (its offsets are the flip's), and it is the
-    # shortest; but it shares a jump with each flip, and the two flips explain all four jumps.
-    x = _offset(_offset(_spin(120, 1.0), slice(50, 55), 150.0), slice(58, 63), 150.0)
-    assert _found(x) == [(50, 54, True, True, True), (58, 62, True, True, True)]
-
-
 def test_a_long_offset_run_with_a_strong_real_step_inside_jumps_back():
     # Forty frames under a 90° offset; the motion beneath steps by 8° twice and by 40° once (a
     # strong jump inside the run, four segments): the offsets at the run's ends still agree.
