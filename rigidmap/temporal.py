@@ -51,11 +51,13 @@ class TemporalRule:
     across the jump (the motion is the longer part), the jump exceeding ``jump_factor`` × the
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
-    one-sided ones, shortest first within each.
+    one-sided ones, shortest first within each, held poses (below) first among the runs that
+    jump back (a clean stretch beside a held pose may jump back by chance, and be shorter).
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
-    strong_factor × its typical step)``) with no strong jump inside, however many segments and
-    frames it spans, jumps back when
+    strong_factor × its typical step)``) with fewer than ``max_merge`` strong jumps inside (real
+    motion inside a long glitch may jump strongly too), however many segments and frames it
+    spans, jumps back when
     the local-frame offsets to the neighbours at its two ends (``x_first⁻¹·x_before``,
     ``x_last⁻¹·x_after``) differ by at most the two allowed steps and by at most ``back_share`` ×
     the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
@@ -134,15 +136,16 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first, then two-sided, then one-sided, shortest first, no overlaps, each jump bounding "
-        "one excursion at most",
+        "first (held poses first among them), then two-sided, then one-sided, "
+        "shortest first, no overlaps, each jump bounding one excursion at most",
     ),
     "strong_min_deg": (
         "jumps_back",
-        "any run between two jumps > max(strong_min_deg, strong_factor * their typical step) "
-        "whose local-frame offsets to the neighbours at both ends agree within the two allowed "
-        "steps and within back_share * the smaller jump; or one segment between two such jumps "
-        "that does not move, on a joint that does (a held pose)",
+        "any run between two jumps > max(strong_min_deg, strong_factor * their typical step), "
+        "with fewer than max_merge such jumps inside, whose local-frame offsets to the "
+        "neighbours at both ends agree within the two allowed steps and within back_share * the "
+        "smaller jump; or one segment between two such jumps that does not move, on a joint "
+        "that does (a held pose)",
     ),
 }
 _WORDS_AFTER = {
@@ -249,7 +252,7 @@ def excursions(
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
     cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k = _jumping_back(track, strong & jump, minority, rule)
+    first_i, first_k, first_held = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -276,7 +279,8 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
-    return _take(ci, ck, cb, cu, rank, rows, starts, ends, left_jump, right_jump)
+    held = np.concatenate([first_held, np.zeros(ci.size - first_i.size, dtype=bool)])
+    return _take(ci, ck, cb, cu, rank, held, rows, starts, ends, left_jump, right_jump)
 
 
 class Excursions(NamedTuple):
@@ -375,21 +379,22 @@ def _stand_out(
 
 def _jumping_back(
     track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
-) -> tuple[np.ndarray, np.ndarray]:
-    """Runs between two consecutive strong jumps that jump back (offsets agree) or hold a pose:
-    first and last segment of each."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs between strong jumps that jump back (offsets agree) or hold a pose: first and last
+    segment of each, and whether it is a held pose."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
-    if s.size < 2:
-        return none, none
     # Offsets to the neighbour across each jump, seen from the run's side: leaving at s (the run
     # starts at s + 1) and returning at s (the run ends at s).
     o_out = Q.multiply(Q.inverse(xc[s + 1]), xc[s])
     o_ret = Q.multiply(Q.inverse(xc[s]), xc[s + 1])
-    # Consecutive strong jumps only: a run with a strong jump inside it is not one offset (and
-    # pairing every jump with every other finds offsets that agree by chance on long takes).
-    a, b = np.arange(s.size - 1), np.arange(1, s.size)
+    # Each strong jump paired with the next max_merge ones: real motion inside a long glitch may
+    # itself jump strongly, as it may jump inside a two-sided run (pairing every jump with every
+    # other finds offsets that agree by chance on long takes).
+    pairs = [(np.arange(s.size - 1 - d), np.arange(1 + d, s.size)) for d in range(rule.max_merge)]
+    a = np.concatenate([none, *(p[0] for p in pairs)])
+    b = np.concatenate([none, *(p[1] for p in pairs)])
     apart = np.degrees(
         2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
     )
@@ -405,12 +410,11 @@ def _jumping_back(
         & (bridge <= path[sb] - path[sa + 1] + tau[sa] + tau[sb])
         & _stand_out(step[sa], step[sb], path[sb] - path[sa + 1], span, rule)
     )
-    sa, sb = sa[agree], sb[agree]
-    i = np.searchsorted(starts, sa + 1)
-    k = np.searchsorted(ends, sb)
+    i = np.searchsorted(starts, sa[agree] + 1)
+    k = np.searchsorted(ends, sb[agree])
     # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
     # on a joint whose typical step is not zero (constant joints hold every pose).
-    frozen = np.zeros(0, dtype=np.int64)
+    frozen = none
     if np.median(step) > _STILL_DEG:
         inner = path[ends] - path[starts]
         seg_strong_l = left_jump & np.concatenate([[False], strong_jump])[starts]
@@ -423,7 +427,11 @@ def _jumping_back(
             & (length <= max_frames)
             & (inner <= _STILL_DEG)
         )
-    return np.concatenate([i, frozen]), np.concatenate([k, frozen])
+    return (
+        np.concatenate([i, frozen]),
+        np.concatenate([k, frozen]),
+        np.concatenate([np.zeros(i.size, dtype=bool), np.ones(frozen.size, dtype=bool)]),
+    )
 
 
 #: A step below this (degrees) is no motion: the rounding of a repeated pose.
@@ -436,6 +444,7 @@ def _take(
     cb: np.ndarray,
     cu: np.ndarray,
     rank: np.ndarray,
+    held: np.ndarray,
     rows: np.ndarray,
     starts: np.ndarray,
     ends: np.ndarray,
@@ -443,13 +452,16 @@ def _take(
     right_jump: np.ndarray,
 ) -> Excursions:
     """Choose among the candidates (segments ``ci..ck``, ``rank`` 0 jumping back, 1 two-sided
-    undone, 2 other two-sided, 3 one-sided): the :func:`excursions` result."""
+    undone, 2 other two-sided, 3 one-sided; ``held``: a held pose): the
+    :func:`excursions` result."""
     n, n_seg = int(rows.size), starts.size
     group = np.full(n, -1, dtype=np.int64)
     # The stronger evidence first, shortest first within a rank: the glitch itself, not a stretch
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
     # frame between two flips, or a stretch between two glitches, is not one itself).
-    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], rank))
+    # A held pose is surer than offsets that agree within the allowed steps: a clean stretch
+    # beside one may jump back by chance, and be shorter.
+    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], ~held, rank))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs, undones = [], [], [], []
     for i, k, b, u in zip(

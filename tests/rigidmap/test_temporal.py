@@ -216,6 +216,41 @@ def test_a_held_pose_between_two_strong_jumps_jumps_back():
     assert (300, 419, True, True, True) in _found(y)
 
 
+def test_a_held_pose_wins_over_a_clean_frame_beside_it_that_jumps_back_by_chance():
+    # A real 40° step into frame 100, then a pose held from 101 that returns within 6° of the
+    # pose before that step: the one clean frame between the two strong jumps jumps back too
+    # (offsets 6° apart), and is shorter. The held pose is the better explanation of the shared
+    # jump; the clean frame is left alone.
+    speeds = np.full(200, 1.0)
+    speeds[100] = 40.0
+    x = _by_speed(speeds)
+    back = Q.multiply(Q.inverse(x[100]), x[99])
+    y = x.copy()
+    y[101:121] = Q.multiply(
+        x[100], Q.multiply(back, Q.exp_map(np.deg2rad(6.0) * np.array([1.0, 0.0, 0.0])))
+    )
+    assert _found(y) == [(101, 120, True, True, True)]
+
+
+def test_a_long_offset_run_with_a_strong_real_step_inside_jumps_back():
+    # Forty frames under a 90° offset; the motion beneath steps by 8° twice and by 40° once (a
+    # strong jump inside the run, four segments): the offsets at the run's ends still agree.
+    speeds = np.full(200, 1.0)
+    speeds[[70, 80, 90]] = [8.0, 8.0, 40.0]
+    x = _offset(_by_speed(speeds), slice(60, 100), 90.0)
+    assert _found(x) == [(60, 99, True, True, True)]
+
+
+def test_of_two_ways_to_explain_a_chain_of_jumps_the_better_agreeing_is_taken():
+    # Two runs under one 30° offset and, from frame 200 on, the motion itself under about that
+    # offset (a real step, 5° off it): the two runs jump back, and so do the clean stretches
+    # between them and up to the step. Either pair bounds four jumps; the runs' offsets agree to
+    # the two 1° steps at their ends, the last stretch's only to the 5° as well: the runs win.
+    x = _offset(_offset(_spin(300, 1.0), slice(40, 60), 30.0), slice(80, 92), 30.0)
+    x = _offset(_offset(x, slice(200, 300), 30.0), slice(200, 300), 5.0, axis=(0.0, 1.0, 0.0))
+    assert _found(x)[:2] == [(40, 59, True, True, True), (80, 91, True, True, True)]
+
+
 def test_a_constant_joint_holds_its_pose_without_a_glitch():
     x = np.repeat(Q.identity(1), 300, axis=0)
     x[100:110] = Q.exp_map(np.deg2rad(60.0) * np.array([[1.0, 0.0, 0.0]]))
