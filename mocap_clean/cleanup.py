@@ -36,6 +36,7 @@ from rigidmap.temporal import (
     has_strong_step,
     swap_stretches,
     toggle_levels,
+    track_steps,
 )
 
 from .models import JointModel, ModelSet
@@ -753,11 +754,16 @@ def _apply_temporal(
         keep = explained[group[idx]]
         idx, y = idx[keep], y[keep]
     in_exc = np.isin(group, pick)
+    cells.one_sided = np.isin(group, pick[left[pick] != right[pick]])
+    more, y_more = _region_bounded_excursions(xc, rows, cells.good, in_exc, rm, rule)
+    if more.size:
+        in_exc[more] = cells.one_sided[more] = True
+        idx = np.concatenate([idx, more]) if pick.size else more
+        y = np.concatenate([y, y_more]) if pick.size else y_more
     cells.novel = ~cells.good & ~in_exc
     cells.good = cells.good & ~in_exc
-    if not pick.size:
+    if not in_exc.any():
         return
-    cells.one_sided = np.isin(group, pick[left[pick] != right[pick]])
     res = rm.correct(y, halvings=halvings)
     fixed = np.asarray(res.quaternions, dtype=np.float64)
     cells.quaternions = cells.quaternions.copy()
@@ -768,6 +774,74 @@ def _apply_temporal(
     cells.halvings[idx] = cells.halvings[idx] + np.asarray(res.halvings)  # all steps spent
     cells.correction_deg = cells.correction_deg.copy()
     cells.correction_deg[idx] = np.degrees(Q.angle(x[idx], cells.quaternions[idx]))
+
+
+def _region_bounded_excursions(
+    xc: np.ndarray,
+    rows: np.ndarray,
+    good: np.ndarray,
+    in_exc: np.ndarray,
+    rm: object,
+    rule: TemporalRule,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Glitches among the failing frames outside every excursion that leave the region through
+    a strong jump and return hidden in the motion: their frames, and their rotations with the
+    jump's offset removed.
+
+    A glitch that ends while the joint moves fast shows no jump back: the offset's return is one
+    more fast step. The strong jump is the evidence on one side. On the other, the return is
+    the step that the offset's removal shortens, to within the allowed step, the frames up to it
+    passing the region test with the offset removed (real motion that left the region smoothly
+    joins worse without its offset at every step). Of a run of failing frames beside the jump,
+    the frames up to the step shortened most; at most ``max_share`` of the joint's frames."""
+    n = xc.shape[0]
+    failing = ~good & ~in_exc
+    empty = np.zeros(0, dtype=np.intp), np.zeros((0, 4))
+    if n < 2 or not failing.any():
+        return empty
+    step, typical, tau, jump = track_steps(xc, rows, rule)
+    # One side's evidence is a strong jump, as for runs that jump back: a joint leaving rest for
+    # fast motion steps by more than its allowed step (a finger: 8° after steps of 1°).
+    strong = jump & (step > np.maximum(rule.strong_min_deg, rule.strong_factor * typical))
+    anchor_ok = good & ~in_exc  # across the jump: passes as it is and is not being corrected
+    joined = np.concatenate([np.diff(rows) == 1, [False]])  # frame i and i + 1 adjacent
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], failing.astype(np.int8), [0]])))
+    idx, ys = [], []
+    for a, b in zip(edges[::2].tolist(), (edges[1::2] - 1).tolist(), strict=True):
+        if b - a + 1 > rule.max_share * n or not joined[a:b].all():
+            continue
+        best: tuple[float, int, int, np.ndarray] | None = None
+        # side 1: the jump before the run, the return at its far end; side -1: mirrored.
+        for side in (1, -1):
+            s, anchor, near = (a - 1, a - 1, a) if side > 0 else (b, b + 1, b)
+            if not (0 <= s < n - 1 and strong[s] and anchor_ok[anchor]):
+                continue
+            y = Q.multiply(xc[a : b + 1], Q.multiply(Q.inverse(xc[near]), xc[anchor]))
+            ok = np.asarray(rm.is_valid(y), dtype=bool)
+            # From the jump outward: run frames in that order, and the frame beyond each.
+            at = np.arange(a, b + 1) if side > 0 else np.arange(b, a - 1, -1)
+            through = np.logical_and.accumulate(ok[at - a])
+            beyond = at + side
+            inside = (beyond >= 0) & (beyond < n)
+            bt = np.clip(beyond, 0, n - 1)
+            has = inside & joined[np.minimum(at, bt)]
+            as_is = np.degrees(Q.angle(xc[at], xc[bt]))
+            now = np.degrees(Q.angle(y[at - a], xc[bt]))
+            step_tau = tau[np.minimum(at, bt).clip(0, n - 2)]
+            gain = np.where(has & through & (now < as_is) & (now <= step_tau), as_is - now, -np.inf)
+            # To the take's edge with every frame passing: one-sided as well.
+            if through.all() and not inside[-1]:
+                gain[-1] = max(gain[-1], 0.0)
+            e = int(np.argmax(gain))
+            if np.isfinite(gain[e]) and (best is None or gain[e] > best[0]):
+                lo, hi = sorted((int(at[0]), int(at[e])))
+                best = (float(gain[e]), lo, hi, y[lo - a : hi - a + 1])
+        if best is not None:
+            idx.append(np.arange(best[1], best[2] + 1))
+            ys.append(best[3])
+    if not idx:
+        return empty
+    return np.concatenate(idx), np.concatenate(ys)
 
 
 def node_coverage(

@@ -63,7 +63,8 @@ TERMS: dict[str, str] = {
     "corrected.",
     "novel_left": "Novel cells left as they are: neither corrected nor unresolved.",
     "one_sided": "Corrected or unresolved cells of an excursion with a jump on one side only "
-    "(a jump, then a gap or the take's edge).",
+    "(a jump, then a gap, the take's edge, or a return hidden in fast motion that the region "
+    "test bounds).",
     "distance": "The cell's distance from the learned region, in degrees.",
     "threshold": "The joint's test threshold in degrees: a cell whose distance exceeds it fails "
     "the test.",
@@ -106,7 +107,7 @@ SHORT: dict[str, str] = {
     "invalid": "invalid = corrected + unresolved + novel left as it is",
     "novel": "novel: new motion outside the model, not a glitch (kept unless --novel correct)",
     "unresolved": "unresolved: its correction still fails the test; nothing written",
-    "one_sided": "one-sided: corrected on a jump at one end only (then a gap or the edge)",
+    "one_sided": "one-sided: a jump at one end only (a gap, the edge or the region at the other)",
     "max_correction_deg": "max°: the largest correction, in degrees",
 }
 

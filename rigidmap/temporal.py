@@ -52,7 +52,9 @@ class TemporalRule:
     segment's own mean step. Taken without overlaps, each jump bounding at
     most one excursion: first the runs that jump back (below), then the other two-sided ones, then
     one-sided ones, shortest first within each, held poses (below) first among the runs that
-    jump back (a clean stretch beside a held pose may jump back by chance, and be shorter).
+    jump back (a clean stretch beside a held pose may jump back by chance, and be shorter) but
+    for a held pose between two one-frame runs that jump back (a still joint's clean frames
+    between two pops).
 
     **Jumping back.** A run between two strong jumps (each above ``max(strong_min_deg,
     strong_factor × its typical step)``) with fewer than ``max_merge`` strong jumps inside (real
@@ -63,6 +65,16 @@ class TemporalRule:
     the smaller jump: the run is the motion under one constant offset (a glitch whether or not it
     leaves the learned region). A single segment between two strong jumps that does not move at
     all, on a joint that does, jumps back too: a pose held while the cameras lost the limb.
+    A run with strong jumps inside it is an excursion whose jump back undoes its jump out, but
+    does not jump back on temporal evidence alone: the region test must fail it (real motion
+    whose jumps are solver noise may leave and return under offsets that agree by chance).
+
+    **Hidden return.** A glitch that ends while the joint moves fast shows no jump back: the
+    offset's return is one more fast step. The failing frames outside every excursion beside a
+    strong jump (the frame across it passing) are corrected one-sided up to the step that removing
+    the jump's offset shortens most, to within the allowed step, when every frame up to it passes
+    the region test with the offset removed (``mocap_clean.cleanup``; at most ``max_share`` of
+    the frames). Real motion that left the region smoothly joins worse without the offset.
 
     **Correction.** An excursion is corrected when it jumps back, whatever the region test says,
     or when at least ``excursion_failing_share`` of its frames fail the region test and either
@@ -136,22 +148,27 @@ _WORDS_BEFORE = {
         "max_merge consecutive segments between two jumps whose outer frames join without them "
         "(angle(before, after) <= own path + the two allowed steps); or one segment between a "
         "jump and a gap/edge, shorter than the segment across the jump; runs that jump back "
-        "first (held poses first among them), then two-sided, then one-sided, "
-        "shortest first, no overlaps, each jump bounding one excursion at most",
+        "first (held poses first among them, but for one between two one-frame runs that jump "
+        "back), then two-sided, then one-sided, shortest first, no overlaps, each jump bounding "
+        "one excursion at most",
     ),
     "strong_min_deg": (
         "jumps_back",
         "any run between two jumps > max(strong_min_deg, strong_factor * their typical step), "
         "with fewer than max_merge such jumps inside, whose local-frame offsets to the "
         "neighbours at both ends agree within the two allowed steps and within back_share * the "
-        "smaller jump; or one segment between two such jumps that does not move, on a joint "
-        "that does (a held pose)",
+        "smaller jump (with such jumps inside: undone, not jumping back); or one segment "
+        "between two such jumps that does not move, on a joint that does (a held pose)",
     ),
 }
 _WORDS_AFTER = {
     "corrected": "an excursion that jumps back (whatever the region test says), or one with >= "
     "excursion_failing_share of its frames failing the region test whose jump back undoes its "
     "jump out (one of them strong) or with >= that share passing once its jumps are removed",
+    "hidden_return": "failing frames outside the excursions beside a strong jump (across it a "
+    "frame that passes): one-sided, up to the step that removing the jump's offset shortens "
+    "most, to within the allowed step, every frame up to it passing with the offset removed (at "
+    "most max_share of the frames)",
     "novel": "fails the region test outside any corrected excursion (smooth): reported, and "
     "corrected only when the user asks (clean(novel='correct'))",
     "correction": "excursion: local-frame offset to the neighbours at its jumps, slerp-blended "
@@ -192,6 +209,26 @@ def _windows(per: np.ndarray, h: int) -> np.ndarray:
     return np.stack([pad[h + o : h + o + m] for o in range(-h, h + 1) if o != 0], axis=1)
 
 
+def track_steps(
+    continuous: np.ndarray, rows: np.ndarray, rule: TemporalRule = TemporalRule()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each step of a sign-continuous track: its angle (degrees), the typical step around it,
+    the allowed step, and whether it jumps (adjacent frames, above the allowed step).
+
+    Returns
+    -------
+    step, typical, tau : ndarray of float, shape (n - 1,)
+    jump : ndarray of bool, shape (n - 1,)
+    """
+    step = np.degrees(Q.angle(continuous[:-1], continuous[1:]))
+    frames = np.diff(rows)
+    # Typical step around each step: the median of its neighbours on each side (itself
+    # excluded), so a step is a jump only against the motion's own local speed.
+    typical = np.nan_to_num(_nanmedian_rows(_windows(step / frames, rule.step_neighbours)))
+    tau = np.maximum(rule.jump_min_deg, rule.jump_factor * typical)
+    return step, typical, tau, (frames == 1) & (step > tau)
+
+
 def excursions(
     x: np.ndarray,
     rows: np.ndarray,
@@ -226,15 +263,9 @@ def excursions(
     if n < 2:
         return Excursions(group, none, none, none, none)
     xc = Q.make_continuous(x) if continuous is None else continuous
-    step = np.degrees(Q.angle(xc[:-1], xc[1:]))
+    step, typical, tau, jump = track_steps(xc, rows, rule)
     frames = np.diff(rows)
-    per = step / frames
-    # Typical step around each step: the median of its neighbours on each side (itself
-    # excluded), so a step is a jump only against the motion's own local speed.
-    typical = np.nan_to_num(_nanmedian_rows(_windows(per, rule.step_neighbours)))
-    tau = np.maximum(rule.jump_min_deg, rule.jump_factor * typical)
     strong = step > np.maximum(rule.strong_min_deg, rule.strong_factor * typical)
-    jump = (frames == 1) & (step > tau)
     cut = jump | (frames > 1)
     starts = np.flatnonzero(np.concatenate([[True], cut]))
     ends = np.concatenate([starts[1:] - 1, [n - 1]])
@@ -252,7 +283,7 @@ def excursions(
     track = _Track(xc, rows, starts, ends, left_jump, right_jump, path, step, tau)
     cand_i, cand_k, cand_back, cand_undone = _two_sided(track, strong, max_frames, minority, rule)
     # Runs that jump back (any length) and held poses: the strongest evidence, taken first.
-    first_i, first_k, first_held = _jumping_back(track, strong & jump, minority, rule)
+    first_i, first_k, first_held, first_inside = _jumping_back(track, strong & jump, minority, rule)
     # One-sided (a gap or the take's edge on the other side): one segment, shorter than the
     # segment across its jump.
     longer_left = np.concatenate([[True], length[:-1] > length[1:]])
@@ -268,9 +299,9 @@ def excursions(
     n_two = sum(c.size for c in cand_i)
     ci = np.concatenate([first_i, *cand_i, seg[one]])
     ck = np.concatenate([first_k, *cand_k, seg[one]])
-    cb = np.concatenate(
-        [np.ones(first_i.size, dtype=bool), *cand_back, np.zeros(int(one.sum()), dtype=bool)]
-    )
+    # A run with strong jumps inside it jumps back only with the region's word too: real motion
+    # whose jumps are solver noise may leave and return under offsets that agree by chance.
+    cb = np.concatenate([~first_inside, *cand_back, np.zeros(int(one.sum()), dtype=bool)])
     cu = np.concatenate(
         [np.ones(first_i.size, dtype=bool), *cand_undone, np.zeros(int(one.sum()), dtype=bool)]
     )
@@ -279,6 +310,8 @@ def excursions(
     # before the glitches themselves).
     rank = np.repeat([0, 2, 3], [first_i.size, n_two, int(one.sum())])
     rank[first_i.size : first_i.size + n_two] -= cu[first_i.size : first_i.size + n_two]
+    # A run with strong jumps inside undoes its jump out, no more (the region must fail it).
+    rank[: first_i.size][first_inside] = 1
     held = np.concatenate([first_held, np.zeros(ci.size - first_i.size, dtype=bool)])
     return _take(ci, ck, cb, cu, rank, held, rows, starts, ends, left_jump, right_jump)
 
@@ -379,9 +412,9 @@ def _stand_out(
 
 def _jumping_back(
     track: _Track, strong_jump: np.ndarray, max_frames: float, rule: TemporalRule
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Runs between strong jumps that jump back (offsets agree) or hold a pose: first and last
-    segment of each, and whether it is a held pose."""
+    segment of each, whether it is a held pose, and whether strong jumps lie inside it."""
     xc, rows, starts, ends, left_jump, right_jump, path, step, tau = track
     none = np.zeros(0, dtype=np.int64)
     s = np.flatnonzero(strong_jump)  # step s joins frames s and s + 1
@@ -395,6 +428,7 @@ def _jumping_back(
     pairs = [(np.arange(s.size - 1 - d), np.arange(1 + d, s.size)) for d in range(rule.max_merge)]
     a = np.concatenate([none, *(p[0] for p in pairs)])
     b = np.concatenate([none, *(p[1] for p in pairs)])
+    jumps_inside = b - a > 1
     apart = np.degrees(
         2.0 * np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", o_out[a], o_ret[b])), 0.0, 1.0))
     )
@@ -412,6 +446,7 @@ def _jumping_back(
     )
     i = np.searchsorted(starts, sa[agree] + 1)
     k = np.searchsorted(ends, sb[agree])
+    inside = jumps_inside[agree]
     # A held pose: one segment of two or more frames between strong jumps, with no motion inside,
     # on a joint whose typical step is not zero (constant joints hold every pose).
     frozen = none
@@ -431,6 +466,7 @@ def _jumping_back(
         np.concatenate([i, frozen]),
         np.concatenate([k, frozen]),
         np.concatenate([np.zeros(i.size, dtype=bool), np.ones(frozen.size, dtype=bool)]),
+        np.concatenate([inside, np.zeros(frozen.size, dtype=bool)]),
     )
 
 
@@ -460,8 +496,14 @@ def _take(
     # of motion around it; no overlaps, and each jump bounds one excursion at most (the clean
     # frame between two flips, or a stretch between two glitches, is not one itself).
     # A held pose is surer than offsets that agree within the allowed steps: a clean stretch
-    # beside one may jump back by chance, and be shorter.
-    order = np.lexsort((rows[ends[ck]] - rows[starts[ci]], ~held, rank))
+    # beside one may jump back by chance, and be shorter. But a still joint's clean frames
+    # between two pops hold a pose too: a held pose with a one-frame run that jumps back on
+    # each side is not taken first.
+    length = rows[ends[ck]] - rows[starts[ci]]
+    pops = ci[(rank == 0) & ~held & (ci == ck) & (length == 0)]
+    held = held & ~(np.isin(ci - 1, pops) & np.isin(ck + 1, pops))
+    # Within a rank, the runs that jump back (temporal evidence alone) first.
+    order = np.lexsort((length, ~held, ~cb, rank))
     taken = np.zeros(n_seg, dtype=bool)
     lefts, rights, backs, undones = [], [], [], []
     for i, k, b, u in zip(

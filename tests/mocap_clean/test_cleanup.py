@@ -615,3 +615,45 @@ def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
     foot = clean(bad, default_models).frames.query("joint == 'Foot' and 100 <= frame < 250")
     assert foot.novel.sum() > 0.5 * len(foot)
     assert not foot.corrected.any()
+
+
+def _speeding_up(n: int, seed: int, switch: int, fast: float) -> Motion:
+    """:func:`synth`'s curve, at its own speed up to frame ``switch``, then ``fast`` times
+    faster (the same poses)."""
+    rng = np.random.default_rng(seed)
+    rate = np.where(np.arange(n) < switch, 1.0, fast)
+    t = np.concatenate([[0.0], np.cumsum(rate[:-1])]) * 6 * np.pi / 800
+    q = np.empty((n, 4, 4))
+    q[:, 0] = Q.random(n, seed=rng)
+    for j, span in ((1, 45.0), (2, 60.0), (3, 25.0)):
+        v = np.deg2rad(span) * np.stack(
+            [np.sin(t * (1 + 0.1 * j)), 0.5 * np.cos(0.7 * t + j), 0.2 * np.sin(t)], axis=-1
+        )
+        v += np.deg2rad(1.0) * rng.normal(size=(n, 3))
+        q[:, j] = Q.exp_map(v)
+    return Motion(NAMES, PARENTS, Q.make_continuous(q), 1 / 100, path=f"speeding{seed}.bvh")
+
+
+def test_a_glitch_that_ends_in_fast_motion_is_corrected_one_sided(default_models):
+    # The shin is offset by 45° from frame 100, entered by a strong jump against ~3° steps; the
+    # take speeds up 12x at frame 106, so the offset's return at frame 110 is one more fast step
+    # (no jump). The region test fails the offset frames; the jump and the return that removing
+    # the offset shortens bound them.
+    m = _speeding_up(240, 4, switch=106, fast=12.0)
+    x = Q.make_continuous(m.quaternions[:, 2])
+    steps = np.degrees(Q.angle(x[:-1], x[1:]))
+    bad = corrupt(m, {2: slice(100, 110)}, angle_deg=45.0)
+    y = Q.make_continuous(bad.quaternions[:, 2])
+    bad_steps = np.degrees(Q.angle(y[:-1], y[1:]))
+    assert bad_steps[99] > 10 * np.median(steps[90:99])  # the jump in
+    assert bad_steps[109] < 4 * np.median(steps[106:118])  # the return: within the motion's steps
+    result = clean(bad, default_models)
+    table = result.frames
+    run = table[(table.joint == "Shin") & table.frame.between(100, 109)]
+    assert run.corrected.all() and run.one_sided.all() and not run.novel.any()
+    assert table.corrected.sum() == 10  # nothing else
+    err = np.degrees(Q.angle(result.motion.quaternions[100:110, 2], m.quaternions[100:110, 2]))
+    assert err.max() < 5.0
+    # the same take without the glitch: nothing changed, nothing flagged
+    as_is = clean(m, default_models)
+    assert not as_is.frames.corrected.any() and not as_is.motion.changed.any()

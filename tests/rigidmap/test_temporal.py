@@ -128,7 +128,16 @@ def test_rule_is_frozen_and_its_record_holds_every_value_and_the_words():
     record = rule.record()
     assert {k: record[k] for k in dataclasses.asdict(rule)} == dataclasses.asdict(rule)
     words = [k for k in record if k not in dataclasses.asdict(rule)]
-    assert words == ["jump", "excursion", "jumps_back", "corrected", "novel", "correction", "swap"]
+    assert words == [
+        "jump",
+        "excursion",
+        "jumps_back",
+        "corrected",
+        "hidden_return",
+        "novel",
+        "correction",
+        "swap",
+    ]
     assert list(record)[:4] == ["jump", "jump_min_deg", "jump_factor", "step_neighbours"]
     assert json.loads(json.dumps(record)) == record
     assert TemporalRule(strong_factor=6.0).record()["strong_factor"] == 6.0
@@ -232,13 +241,16 @@ def test_a_held_pose_wins_over_a_clean_frame_beside_it_that_jumps_back_by_chance
     assert _found(y) == [(101, 120, True, True, True)]
 
 
-def test_a_long_offset_run_with_a_strong_real_step_inside_jumps_back():
+def test_a_long_offset_run_with_a_strong_real_step_inside_is_found_for_the_region_to_decide():
     # Forty frames under a 90° offset; the motion beneath steps by 8° twice and by 40° once (a
-    # strong jump inside the run, four segments): the offsets at the run's ends still agree.
+    # strong jump inside the run, four segments): the offsets at the run's ends still agree, so
+    # the run is one excursion whose jump back undoes its jump out. With a strong jump inside it
+    # does not jump back on its own: the region test must fail it (real motion whose jumps are
+    # solver noise may leave and return under offsets that agree by chance).
     speeds = np.full(200, 1.0)
     speeds[[70, 80, 90]] = [8.0, 8.0, 40.0]
     x = _offset(_by_speed(speeds), slice(60, 100), 90.0)
-    assert _found(x) == [(60, 99, True, True, True)]
+    assert _found(x) == [(60, 99, True, True, False)]
 
 
 def test_of_two_ways_to_explain_a_chain_of_jumps_the_better_agreeing_is_taken():
