@@ -22,10 +22,11 @@ NAMES = ["Root", "Thigh", "Shin", "Foot"]
 PARENTS = [-1, 0, 1, 2]
 
 
-def synth(n: int, seed: int, speed: float = 1.0) -> Motion:
-    """A 100 Hz take; ``speed`` runs through the same poses that many times faster."""
+def synth(n: int, seed: int, speed: float = 1.0, t: np.ndarray | None = None) -> Motion:
+    """A 100 Hz take; ``speed`` runs through the same poses that many times faster (``t``: the
+    curve's parameter at each frame instead)."""
     rng = np.random.default_rng(seed)
-    t = np.linspace(0, 6 * np.pi * speed, n)
+    t = np.linspace(0, 6 * np.pi * speed, n) if t is None else t
     q = np.empty((n, 4, 4))
     q[:, 0] = Q.random(n, seed=rng)
     for j, span in ((1, 45.0), (2, 60.0), (3, 25.0)):
@@ -620,18 +621,8 @@ def test_unseen_motion_between_two_discontinuities_stays_novel(default_models):
 def _speeding_up(n: int, seed: int, switch: int, fast: float) -> Motion:
     """:func:`synth`'s curve, at its own speed up to frame ``switch``, then ``fast`` times
     faster (the same poses)."""
-    rng = np.random.default_rng(seed)
     rate = np.where(np.arange(n) < switch, 1.0, fast)
-    t = np.concatenate([[0.0], np.cumsum(rate[:-1])]) * 6 * np.pi / 800
-    q = np.empty((n, 4, 4))
-    q[:, 0] = Q.random(n, seed=rng)
-    for j, span in ((1, 45.0), (2, 60.0), (3, 25.0)):
-        v = np.deg2rad(span) * np.stack(
-            [np.sin(t * (1 + 0.1 * j)), 0.5 * np.cos(0.7 * t + j), 0.2 * np.sin(t)], axis=-1
-        )
-        v += np.deg2rad(1.0) * rng.normal(size=(n, 3))
-        q[:, j] = Q.exp_map(v)
-    return Motion(NAMES, PARENTS, Q.make_continuous(q), 1 / 100, path=f"speeding{seed}.bvh")
+    return synth(n, seed, t=np.concatenate([[0.0], np.cumsum(rate[:-1])]) * 6 * np.pi / 800)
 
 
 def test_a_glitch_that_ends_in_fast_motion_is_corrected_one_sided(default_models):
